@@ -1,0 +1,361 @@
+r"""LQG control of the semi-active primary suspension (paper §4).
+
+LQR (Eq. 16-19).  The cost of Eq. 17 is ``J = E[Yt' Q Yt + U' R U]`` on the
+outputs ``Yt = Ct X + Dt U`` of Eq. 18.  Written on the state it is::
+
+    Qx = Ct' Q Ct,   N = Ct' Q Dt,   R_eff = R + Dt' Q Dt
+    U = -K X,        K = R_eff^-1 (B' P + N')
+
+with P the stabilising solution of the continuous algebraic Riccati
+equation; it is solved by :func:`control.lqr` (python-control).  For the
+paper's outputs ``Dt = 0`` and ``N = 0``; user-defined outputs (bogie
+accelerations, say) make it non-zero.
+
+Kalman filter (Eq. 14-15).  The 14 states are estimated from the 7
+accelerometers ``Ys = Cs X + Ds U + Hs W + V``.  The track input W is
+modelled as white noise (documented noise model, :class:`NoiseModel`):
+
+* ``Zw'`` of each axle: two-sided intensity ``q_v = mean S(f)/2`` of the
+  one-sided PSD of the wheelset velocity ``S(f) = (2 pi f)^2 S_n(f/V)/V``
+  over 1-20 Hz at the design speed V, for the design track spectrum; the
+  velocity PSD of slab-track spectra is close to flat there, which is what
+  makes the white-noise model reasonable;
+* ``Zw``: likewise from ``S_n(f/V)/V``;
+* sensor noise: standard deviation sigma per accelerometer (0.02 m/s^2 by
+  default, parameters.md §2.1) sampled at the controller rate, i.e.
+  intensity ``sigma^2 h``.
+
+Because W also enters the accelerations directly (``Hs``), process and
+measurement noise are correlated, ``E[W (Hs W + V)'] = Qw Hs'``.  The filter
+is therefore solved with the cross term by :func:`scipy.linalg.solve_continuous_are`
+(python-control's ``lqe`` does not implement ``NN``).
+
+The design is continuous; :class:`DiscreteLQG` implements the observer of
+Eq. 15 by its exact zero-order-hold discretisation at the controller rate
+(default 1 kHz) with the steady-state gains.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import scipy.linalg as sl
+
+from .errors import SapsInputError
+from .params import VehicleParams
+from .reduced import OUTPUTS_T, ReducedModel, build_reduced
+
+#: weight names of Eq. 19 and the rows of Yt (Eq. 18) they weight
+WEIGHTS = {"cz": (0,), "ctheta": (1,), "q": (2,), "tz": (3, 4), "ttheta": (5, 6)}
+R_WEIGHT = 1e-4          # W_f of Eq. 19, fixed in all of §5
+
+#: the paper's controllers (§5.1, Eq. 20)
+PAPER_PRESETS = {
+    "cz": {"cz": 1e7},
+    "ctheta": {"ctheta": 1e6},
+    "q": {"q": 2e5},
+    "tz": {"tz": 1e7},
+    "ttheta": {"ttheta": 1e7},
+    "Q1": {"cz": 1e7, "ctheta": 1e6, "q": 2e5},
+    "Q2": {"cz": 1e7, "ctheta": 1e6, "q": 2e5, "tz": 1e7, "ttheta": 1e7},
+}
+TUNED_FILE = Path(__file__).resolve().parent.parent / "models" / "controllers.toml"
+
+
+class ControllerDesignError(SapsInputError):
+    """The controller cannot be designed; the message says why."""
+
+
+def tuned_presets(path: Path = TUNED_FILE) -> dict:
+    """Presets found by ``saps tune`` (stored in models/controllers.toml)."""
+    if not path.exists():
+        return {}
+    data = tomllib.loads(path.read_text())
+    return {name: dict(entry["weights"]) for name, entry in data.get("preset", {}).items()}
+
+
+def preset_names() -> list[str]:
+    return ["passive", *PAPER_PRESETS, *tuned_presets()]
+
+
+def parse_weights(text: str) -> dict:
+    """``"cz=1e7,q=2e5"`` -> ``{"cz": 1e7, "q": 2e5}`` with checks."""
+    out = {}
+    for part in filter(None, (s.strip() for s in text.split(","))):
+        name, sep, value = part.partition("=")
+        if not sep:
+            raise SapsInputError("weights must be NAME=VALUE pairs", key="--weights",
+                                 value=part, allowed="e.g. cz=1e7,q=2e5")
+        if name not in WEIGHTS:
+            raise SapsInputError("unknown weight name", key="--weights", value=name,
+                                 allowed=", ".join(WEIGHTS))
+        try:
+            out[name] = float(value)
+        except ValueError:
+            raise SapsInputError("weight is not a number", key=f"--weights {name}",
+                                 value=value) from None
+    if not out:
+        raise SapsInputError("no weights given", key="--weights", value=text,
+                             allowed="e.g. cz=1e7,q=2e5")
+    return out
+
+
+def resolve_controller(name: str, weights: str | None = None) -> dict | None:
+    """Weights of a preset (``None`` for passive) or of ``--weights``."""
+    if weights:
+        return parse_weights(weights)
+    if name == "passive":
+        return None
+    if name in PAPER_PRESETS:
+        return dict(PAPER_PRESETS[name])
+    tuned = tuned_presets()
+    if name in tuned:
+        return tuned[name]
+    raise SapsInputError("unknown controller", key="--controller", value=name,
+                         allowed=", ".join(preset_names()) + " (or --weights NAME=VALUE,...)")
+
+
+def q_matrix(weights: dict) -> np.ndarray:
+    """Diagonal Q of Eq. 19 from named weights (missing names weigh 0)."""
+    diag = np.zeros(len(OUTPUTS_T))
+    for name, w in weights.items():
+        if name not in WEIGHTS:
+            raise ControllerDesignError("unknown weight name", key=name,
+                                        allowed=", ".join(WEIGHTS))
+        if not (w >= 0) or not math.isfinite(w):
+            raise ControllerDesignError("weights must be finite and >= 0", key=name, value=w,
+                                        allowed=">= 0")
+        diag[list(WEIGHTS[name])] = w
+    return np.diag(diag)
+
+
+def lqr_on_outputs(A, B, Ct, Dt, Q, R):
+    """LQR for ``J = int Yt'Q Yt + U'R U``, ``Yt = Ct X + Dt U`` (with cross term).
+
+    Returns K (``U = -K X``), the Riccati solution P, and the closed-loop
+    eigenvalues.  Raises :class:`ControllerDesignError` with the reason
+    when the problem has no stabilising solution.
+    """
+    import control
+    Q, R = np.atleast_2d(Q), np.atleast_2d(R)
+    if np.any(np.linalg.eigvalsh((R + R.T) / 2) <= 0):
+        raise ControllerDesignError("R must be positive definite", key="R",
+                                    value=np.diag(R).tolist(), allowed="> 0")
+    Qx = Ct.T @ Q @ Ct
+    N = Ct.T @ Q @ Dt
+    Reff = R + Dt.T @ Q @ Dt
+    _check_pbh(A, B, "stabilisable", "(A, B)", "no control force reaches an unstable mode")
+    try:
+        K, P, E = control.lqr(A, B, (Qx + Qx.T) / 2, Reff, N)
+    except Exception as exc:  # python-control raises several types
+        raise ControllerDesignError(f"the LQR Riccati equation has no stabilising solution: {exc}") from None
+    return np.asarray(K), np.asarray(P), np.asarray(E)
+
+
+def _check_pbh(A, B, what, pair, why, tol=1e-9):
+    """PBH eigenvector test on the modes with Re(lambda) >= 0: a mode is
+    unreachable when its left eigenvector is orthogonal to every column of B
+    (scale-free, unlike a rank test on [lambda I - A, B])."""
+    lam, wl = sl.eig(A, left=True, right=False)
+    scale = max(1.0, np.abs(lam).max())
+    Bn = B / np.linalg.norm(B, axis=0, keepdims=True).clip(1e-300)
+    for k in np.flatnonzero(lam.real >= -tol * scale):
+        w = wl[:, k] / np.linalg.norm(wl[:, k])
+        if np.abs(w.conj() @ Bn).max() < 1e-10:
+            raise ControllerDesignError(f"the pair {pair} is not {what}: {why} "
+                                        f"(mode with eigenvalue {lam[k]:.4g})")
+
+
+@dataclass(frozen=True)
+class NoiseModel:
+    """Kalman noise model (see module docstring). Scales multiply the defaults."""
+
+    spectrum: str = "chinese-ballastless"
+    sensor_sigma: float = 0.02          # m/s^2 per accelerometer
+    process_scale: float = 1.0
+    band: tuple = (1.0, 20.0)           # Hz, where the PSD levels are averaged
+
+    def track_intensities(self, speed: float):
+        from . import track
+        f = np.linspace(*self.band, 200)
+        n = f / speed
+        Sz = track.spectrum_psd(self.spectrum, n) / speed          # m^2/Hz, one-sided
+        Sv = (2 * np.pi * f) ** 2 * Sz
+        return float(Sv.mean() / 2), float(Sz.mean() / 2)
+
+
+@dataclass
+class LQGDesign:
+    """A designed LQG controller (continuous gains) and its checks."""
+
+    name: str
+    weights: dict
+    model: ReducedModel
+    K: np.ndarray
+    Kf: np.ndarray
+    P: np.ndarray
+    poles_regulator: np.ndarray
+    poles_observer: np.ndarray
+    poles_closed_loop: np.ndarray
+    speed: float
+    noise: NoiseModel
+    r_weight: float = R_WEIGHT
+    output_names: tuple = OUTPUTS_T
+    extra: dict = field(default_factory=dict)
+
+    def summary(self) -> dict:
+        def poles(p):
+            p = p[np.argsort(np.abs(p))]
+            return [{"re": float(z.real), "im": float(z.imag),
+                     "frequency_hz": float(abs(z) / (2 * np.pi)),
+                     "damping_ratio": float(-z.real / abs(z)) if abs(z) > 0 else 1.0}
+                    for z in p if z.imag >= 0]
+        return {"controller": self.name, "design_model": self.model.kind,
+                "weights": self.weights, "R": self.r_weight,
+                "design_speed_kmh": self.speed * 3.6,
+                "gain_norms": {"K_lqr": float(np.linalg.norm(self.K, 2)),
+                               "K_kalman": float(np.linalg.norm(self.Kf, 2)),
+                               "K_lqr_per_input": np.linalg.norm(self.K, axis=1).tolist()},
+                "noise": {"spectrum": self.noise.spectrum, "sensor_sigma": self.noise.sensor_sigma,
+                          "process_scale": self.noise.process_scale},
+                "poles_closed_loop": poles(self.poles_closed_loop),
+                "poles_observer": poles(self.poles_observer)}
+
+
+def design_lqg(params: VehicleParams, weights: dict, *, design_model: str = "coupling",
+               speed: float = 230 / 3.6, noise: NoiseModel = NoiseModel(),
+               r_weight: float = R_WEIGHT, name: str = "custom",
+               outputs: tuple | None = None, controller_rate: float = 1000.0) -> LQGDesign:
+    """Design the LQG of §4 on a reduced model with SAPS fitted (no passive C_pz).
+
+    Parameters
+    ----------
+    weights : dict
+        Named weights of Eq. 19 (``cz, ctheta, q, tz, ttheta``).
+    design_model : {"coupling", "classic"}
+    speed : float
+        Design speed [m/s] for the Kalman process-noise model.
+    outputs : (Ct, Dt, Q), optional
+        User-defined performance outputs replacing Eq. 18 (then ``weights``
+        is ignored).  A non-zero Dt gives the cross term N.
+
+    Raises
+    ------
+    ControllerDesignError
+        Negative weights, undetectable/unstabilisable pairs, or a closed
+        loop (plant + observer, continuous and discrete at
+        ``controller_rate``) that would be unstable on the design model.
+    """
+    model = build_reduced(params, design_model, semi_active=True)
+    if not (r_weight > 0):
+        raise ControllerDesignError("R weight must be > 0", key="R", value=r_weight, allowed="> 0")
+    if outputs is None:
+        Q = q_matrix(weights)
+        Ct, Dt = model.Ct, model.Dt
+    else:
+        Ct, Dt, Q = outputs
+        if np.any(np.linalg.eigvalsh((Q + Q.T) / 2) < -1e-12):
+            raise ControllerDesignError("Q must be positive semi-definite", key="Q")
+    R = r_weight * np.eye(4)
+    K, P, E = lqr_on_outputs(model.A, model.B, Ct, Dt, Q, R)
+    Kf, Pf = kalman_gain(model, speed, noise, 1.0 / controller_rate)
+    A, B, Cs = model.A, model.B, model.Cs
+    Aobs = A - Kf @ Cs
+    poles_obs = np.linalg.eigvals(Aobs)
+    n = A.shape[0]
+    Acl = np.block([[A, -B @ K], [Kf @ Cs, A - Kf @ Cs - B @ K]])
+    poles_cl = np.linalg.eigvals(Acl)
+    if poles_cl.real.max() >= 0:
+        raise ControllerDesignError(
+            f"refused: the LQG closed loop on its own {design_model} design model would be "
+            f"unstable (pole {poles_cl[np.argmax(poles_cl.real)]:.4g})")
+    design = LQGDesign(name=name, weights=dict(weights), model=model, K=K, Kf=Kf, P=P,
+                       poles_regulator=E, poles_observer=poles_obs, poles_closed_loop=poles_cl,
+                       speed=speed, noise=noise, r_weight=r_weight,
+                       extra={"kalman_P": Pf, "Ct": Ct, "Dt": Dt})
+    dctrl = DiscreteLQG(design, 1.0 / controller_rate)
+    zmax = dctrl.closed_loop_spectral_radius()
+    if zmax >= 1:
+        raise ControllerDesignError(
+            f"refused: the discrete LQG at {controller_rate:g} Hz would be unstable on the "
+            f"{design_model} design model (spectral radius {zmax:.6f})")
+    return design
+
+
+def kalman_gain(model: ReducedModel, speed: float, noise: NoiseModel, h: float):
+    """Steady-state Kalman gain for ``Ys`` with process/measurement cross-covariance."""
+    if not (noise.sensor_sigma > 0 and noise.process_scale > 0):
+        raise ControllerDesignError("noise levels must be > 0", key="noise",
+                                    value=(noise.sensor_sigma, noise.process_scale), allowed="> 0")
+    qv, qz = noise.track_intensities(speed)
+    Qw = noise.process_scale * np.diag([qv] * 4 + [qz] * 4)
+    Rv = noise.sensor_sigma**2 * h * np.eye(model.Cs.shape[0])
+    G, Cs, Hs = model.G, model.Cs, model.Hs
+    Rn = Rv + Hs @ Qw @ Hs.T
+    Nn = Qw @ Hs.T                                    # E[w v_total']
+    _check_pbh(model.A.T, Cs.T, "detectable", "(A, Cs)", "an unstable mode is not seen by the sensors")
+    try:
+        Pf = sl.solve_continuous_are(model.A.T, Cs.T, G @ Qw @ G.T, Rn, s=G @ Nn)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise ControllerDesignError(f"the Kalman filter Riccati equation has no solution: {exc}") from None
+    Kf = (Pf @ Cs.T + G @ Nn) @ np.linalg.inv(Rn)
+    return Kf, Pf
+
+
+class DiscreteLQG:
+    """The LQG of Eq. 15-16 stepped at a fixed period h (ZOH-exact observer).
+
+    ``step(ys, u)`` takes the 7 accelerations and the 4 applied wheelset
+    forces of the current sample and returns the 4 reference forces
+    ``U_ref = -K x_hat`` with the estimate advanced over the step.  It is
+    one 14 x 25 matrix-vector product and one 4 x 14, cheap enough for
+    Exudyn's pre-step hook.
+    """
+
+    def __init__(self, design: LQGDesign, h: float):
+        self.design, self.h = design, h
+        m = design.model
+        Aobs = m.A - design.Kf @ m.Cs
+        Bin = np.hstack([m.B - design.Kf @ m.Ds, design.Kf])      # inputs [U; Ys]
+        n, k = Aobs.shape[0], Bin.shape[1]
+        E = sl.expm(np.block([[Aobs, Bin], [np.zeros((k, n + k))]]) * h)
+        self.Phi, self.Gam = E[:n, :n], E[:n, n:]
+        self.F = np.hstack([self.Phi, self.Gam])                  # x+ = F [x; U; Ys]
+        self.K = design.K
+        self.z = np.zeros(n + k)
+        self.n = n
+        self.reset()
+
+    def reset(self, x0=None):
+        self.z[:] = 0
+        self.x = np.zeros(self.n) if x0 is None else np.asarray(x0, float).copy()
+
+    def step(self, ys, u):
+        z = self.z
+        z[:self.n] = self.x
+        z[self.n:self.n + 4] = u
+        z[self.n + 4:] = ys
+        self.x = self.F @ z
+        return -(self.K @ self.x)
+
+    def closed_loop_spectral_radius(self) -> float:
+        """Spectral radius of the sampled design plant with this controller,
+        fully active, exactly as it is stepped: at sample k the sensors see
+        the force held since k-1, ``step(ys_k, u_{k-1})`` gives ``u_k``,
+        held over the next period.  State ``[x_k, xh_k, u_{k-1}]``."""
+        m = self.design.model
+        n, h = self.n, self.h
+        E = sl.expm(np.block([[m.A, m.B], [np.zeros((4, n + 4))]]) * h)
+        Ad, Bd = E[:n, :n], E[:n, n:]
+        Gu, Gy = self.Gam[:, :4], self.Gam[:, 4:]
+        K = self.K
+        # xh+ = Gy Cs x + Phi xh + (Gu + Gy Ds) u_prev ;  u = -K xh+ ;  x+ = Ad x + Bd u
+        Xh = np.hstack([Gy @ m.Cs, self.Phi, Gu + Gy @ m.Ds])
+        U = -K @ Xh
+        X = np.hstack([Ad, np.zeros((n, n)), np.zeros((n, 4))]) + Bd @ U
+        M = np.vstack([X, Xh, U])
+        return float(np.abs(np.linalg.eigvals(M)).max())

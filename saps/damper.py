@@ -1,0 +1,160 @@
+r"""Semi-active primary dampers: the clipped law (Eq. 2) and the lag (Eq. 3).
+
+Sign convention (the one of Eq. 9): a damper sits between an axlebox (below)
+and the bogie frame (above).  Its elongation speed is
+``v_P = (bogie point velocity) - (axlebox velocity)``, positive when it
+extends, and ``F`` is the force it applies **to the bogie**, positive up.  A
+passive damper gives ``F = -c v_P``.  A semi-active damper can only pick
+``c`` in ``[d_min, d_max]``, so its force is dissipative:
+``F v_P <= 0`` and ``d_min |v_P| <= |F| <= d_max |v_P|``.
+
+Eq. 2 of the paper is written for the resisting force ``u = -F``; in this
+convention, for a reference force ``F_ref`` on the bogie::
+
+    F_d = -d_min v_P                                   if F_ref v_P > 0 (would add energy)
+    F_d = -sign(v_P) clip(|F_ref|, d_min |v_P|, d_max |v_P|)   otherwise
+
+Eq. 3, the first-order lag ``T_r F_a' = F_d - F_a``, is discretised exactly
+for ``F_d`` held over the controller step h:
+``F_a[k+1] = a F_a[k] + (1 - a) F_d[k]`` with ``a = exp(-h/T_r)``.
+
+``lag="force"`` (default) is the paper's Eq. 3.  Because the lag acts on the
+force, the *applied* force can briefly be non-dissipative just after a
+velocity reversal (a real MR damper cannot do this).  ``lag="coefficient"``
+lags the damping coefficient instead (``c_a`` follows ``c_d`` with T_r and
+``F_a = -c_a v_P``), which is always dissipative; use it to check how much
+the paper's simplification matters.
+
+The reduced models have one force per wheelset (both sides summed); the
+reference is shared equally by the wheelset's dampers and the applied
+forces are summed back (:meth:`SemiActiveDampers.wheelset_forces`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import SapsInputError
+
+LAGS = ("force", "coefficient")
+
+
+def clipped_force(f_ref, v, d_min: float, d_max: float):
+    """Eq. 2: the dissipative force closest to ``f_ref`` at elongation speed ``v``.
+
+    Parameters
+    ----------
+    f_ref, v : array_like
+        Reference force on the bogie [N] and damper elongation speed [m/s].
+    d_min, d_max : float
+        Damping range [N s/m], ``0 <= d_min <= d_max``.
+
+    Returns
+    -------
+    ndarray
+        ``F_d`` with ``F_d v <= 0`` and ``d_min|v| <= |F_d| <= d_max|v|``.
+    """
+    f_ref = np.asarray(f_ref, float)
+    v = np.asarray(v, float)
+    av = np.abs(v)
+    mag = np.clip(np.abs(f_ref), d_min * av, d_max * av)
+    f = -np.sign(v) * mag
+    return np.where(f_ref * v > 0, -d_min * v, f)
+
+
+@dataclass
+class SemiActiveDampers:
+    """A set of semi-active dampers stepped at a fixed rate.
+
+    Parameters
+    ----------
+    n : int
+        Number of dampers (8 for four wheelsets with two each).
+    d_min, d_max : float
+        Damping range of each damper [N s/m].
+    time_constant : float
+        T_r of Eq. 3 [s]; 0 means no lag.
+    step : float
+        Update interval h [s] (the controller period).
+    lag : {"force", "coefficient"}
+        What the first-order lag acts on (see the module docstring).
+    per_wheelset : int
+        Dampers per wheelset, for :meth:`wheelset_forces` and
+        :meth:`share_reference`.
+    """
+
+    n: int
+    d_min: float
+    d_max: float
+    time_constant: float
+    step: float
+    lag: str = "force"
+    per_wheelset: int = 2
+
+    def __post_init__(self):
+        if not (0 <= self.d_min <= self.d_max) or self.d_max <= 0:
+            raise SapsInputError("need 0 <= d_min <= d_max and d_max > 0", key="d_min, d_max",
+                                 value=(self.d_min, self.d_max))
+        if self.time_constant < 0 or self.step <= 0:
+            raise SapsInputError("need time_constant >= 0 and step > 0",
+                                 key="time_constant, step", value=(self.time_constant, self.step))
+        if self.lag not in LAGS:
+            raise SapsInputError("unknown damper lag model", key="lag", value=self.lag,
+                                 allowed=", ".join(LAGS))
+        if self.n % self.per_wheelset:
+            raise SapsInputError("number of dampers must be a multiple of dampers per wheelset",
+                                 key="n", value=self.n)
+        if self.time_constant > 0:
+            self.alpha = float(np.exp(-self.step / self.time_constant))
+            # mean of the lag response over one step, per unit of (x[k] - x_d)
+            self.mean_factor = float(self.time_constant / self.step * (1 - self.alpha))
+        else:
+            self.alpha = self.mean_factor = 0.0
+        self.reset()
+
+    @classmethod
+    def from_params(cls, params, step: float, n_wheelsets: int = 4, lag: str = "force"):
+        sa = params.semi_active_damper
+        k = sa.dampers_per_wheelset
+        return cls(n=k * n_wheelsets, d_min=sa.d_min, d_max=sa.d_max,
+                   time_constant=sa.time_constant, step=step, lag=lag, per_wheelset=k)
+
+    def reset(self):
+        self.force = np.zeros(self.n)                     # applied F_a
+        self.coeff = np.full(self.n, self.d_min)          # c_a for lag="coefficient"
+        self.demand = np.zeros(self.n)                    # F_d of the last update
+
+    def share_reference(self, wheelset_ref):
+        """Per-damper references: each wheelset's force shared equally."""
+        return np.repeat(np.asarray(wheelset_ref, float) / self.per_wheelset, self.per_wheelset)
+
+    def wheelset_forces(self, damper_forces=None):
+        """Sum of the applied forces of each wheelset's dampers."""
+        f = self.force if damper_forces is None else damper_forces
+        return f.reshape(-1, self.per_wheelset).sum(axis=1)
+
+    def update(self, f_ref, v):
+        """Advance one step h: Eq. 2 on the current speeds, then Eq. 3 (exact).
+
+        Returns the force to hold over the coming step: the exact mean of
+        the lag response over the step (so the impulse the plant receives
+        is exact for a held demand).  ``self.force`` is the lag state at the
+        end of the step.
+        """
+        v = np.asarray(v, float)
+        fd = clipped_force(f_ref, v, self.d_min, self.d_max)
+        self.demand = fd
+        a, m = self.alpha, self.mean_factor
+        if self.lag == "force":
+            held = fd + (self.force - fd) * m
+            self.force = a * self.force + (1 - a) * fd
+            return held
+        av = np.abs(v)
+        cd = np.clip(np.abs(fd) / np.maximum(av, 1e-12), self.d_min, self.d_max)
+        cd = np.where(av > 1e-12, cd, self.coeff)
+        c_held = cd + (self.coeff - cd) * m
+        self.coeff = a * self.coeff + (1 - a) * cd
+        self.force = -self.coeff * v
+        return -c_held * v

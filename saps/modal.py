@@ -1,0 +1,117 @@
+"""Modal analysis with participation (kinetic-energy share) per coordinate group.
+
+Works on any linear model given as second-order matrices (M, C, K) over
+named coordinates, or on a state matrix whose position states are known, so
+the reduced models and (later) the linearised detailed model share one
+definition of frequency, damping ratio, participation and label.
+
+Participation of a mode in a group is the share of the modal kinetic
+energy ``|phi_i|^2 (M phi)_i`` carried by the group's coordinates, the usual
+"modal energy distribution" of multibody codes; it sums to 1 over all
+coordinates.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sl
+
+from .reduced import COORDS, GROUPS, ReducedModel
+
+#: readable names of the groups used in labels
+GROUP_LABELS = {
+    "carbody_bounce": "car-body bounce",
+    "carbody_pitch": "car-body pitch",
+    "carbody_bending": "car-body bending",
+    "bogie_bounce": "bogie bounce",
+    "bogie_pitch": "bogie pitch",
+}
+
+
+@dataclass(frozen=True)
+class Mode:
+    """One mode: natural frequency |lambda|/2pi, damping ratio -Re(lambda)/|lambda|."""
+
+    frequency_hz: float
+    damping_ratio: float
+    label: str
+    participation: dict
+    shape: np.ndarray  # complex displacement shape over the coordinates, max |.| = 1
+
+    def to_json(self) -> dict:
+        return {"frequency_hz": float(self.frequency_hz),
+                "damping_ratio": float(self.damping_ratio),
+                "label": self.label,
+                "participation": {k: float(v) for k, v in self.participation.items()}}
+
+
+def _label(shape, share, coords, groups, threshold=0.2) -> str:
+    ranked = sorted(groups, key=lambda g: -share[g])
+    parts = []
+    for g in ranked:
+        if share[g] < threshold and parts:
+            break
+        text = GROUP_LABELS.get(g, g.replace("_", " "))
+        idx = [coords.index(c) for c in groups[g]]
+        if len(idx) == 2:
+            a, b = shape[idx[0]], shape[idx[1]]
+            big = max(abs(a), abs(b))
+            if min(abs(a), abs(b)) > 0.2 * big:
+                rel = np.real(a * np.conj(b))
+                text += " (in phase)" if rel > 0 else " (opposite)"
+            else:
+                text += " (bogie 1)" if abs(a) > abs(b) else " (bogie 2)"
+        parts.append(text)
+    return " + ".join(parts)
+
+
+def modes_from_second_order(M, C, K, coords=COORDS, groups=GROUPS, damped=True,
+                            fmax=None) -> list[Mode]:
+    """Modes of ``M x'' + C x' + K x = 0`` sorted by frequency.
+
+    ``damped=False`` solves the undamped problem ``K phi = w^2 M phi``
+    (damping ratio 0).  Real (overdamped) eigenvalues are reported with
+    damping ratio 1 and their |lambda|/2pi as frequency.
+    """
+    n = M.shape[0]
+    if damped:
+        A = np.zeros((2 * n, 2 * n))
+        Minv = np.linalg.inv(M)
+        A[:n, n:] = np.eye(n)
+        A[n:, :n] = -Minv @ K
+        A[n:, n:] = -Minv @ C
+        lam, vec = np.linalg.eig(A)
+        keep = lam.imag >= -1e-9 * np.abs(lam)
+        lam, phis = lam[keep], vec[:n, keep]
+        # a real eigenvalue pair of an overdamped mode appears twice; keep both,
+        # they are distinct modes of the first-order system
+    else:
+        w2, phis = sl.eigh(K, M)
+        lam = 1j * np.sqrt(np.clip(w2, 0, None))
+    modes = []
+    for k in range(len(lam)):
+        mag = abs(lam[k])
+        if mag < 1e-9:
+            continue  # rigid-body mode
+        phi = phis[:, k]
+        phi = phi / phi[np.argmax(np.abs(phi))]
+        energy = np.real(np.conj(phi) * (M @ phi))
+        energy = np.clip(energy, 0, None)
+        total = energy.sum() or 1.0
+        share = {g: float(sum(energy[coords.index(c)] for c in cs) / total)
+                 for g, cs in groups.items()}
+        zeta = float(-lam[k].real / mag) + 0.0  # no negative zero
+        modes.append(Mode(frequency_hz=mag / (2 * np.pi), damping_ratio=zeta,
+                          label=_label(phi, share, list(coords), groups),
+                          participation=share, shape=phi))
+    modes.sort(key=lambda m: m.frequency_hz)
+    if fmax is not None:
+        modes = [m for m in modes if m.frequency_hz <= fmax]
+    return modes
+
+
+def reduced_modes(model: ReducedModel, damped: bool = True) -> list[Mode]:
+    """Modes of a reduced model (participation groups of ``saps.reduced.GROUPS``)."""
+    return modes_from_second_order(model.M, model.C, model.K, damped=damped)

@@ -1,0 +1,258 @@
+"""Vehicle parameter files: load, validate, and return one typed object in SI.
+
+A vehicle file is TOML (see ``models/hs_trailer.toml``).  Validation is done
+by pydantic (strict types, unknown keys forbidden, bounds on every value)
+and by the cross-field checks of :meth:`VehicleParams._geometry`.  Every
+problem is reported as :class:`saps.errors.SapsInputError` naming the file,
+the dotted key, the value and what is allowed.
+
+Example
+-------
+>>> from saps.params import load_vehicle
+>>> p = load_vehicle()                   # the default vehicle
+>>> p.carbody.mass
+36000.0
+"""
+
+from __future__ import annotations
+
+import hashlib
+import tomllib
+from pathlib import Path
+from typing import Annotated
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from .errors import SapsInputError
+
+#: The default vehicle file shipped with saps.
+DEFAULT_VEHICLE = Path(__file__).resolve().parent.parent / "models" / "hs_trailer.toml"
+
+Pos = Annotated[float, Field(gt=0)]          # strictly positive
+NonNeg = Annotated[float, Field(ge=0)]
+Ratio = Annotated[float, Field(ge=0, lt=1)]  # damping ratio of an underdamped element
+Height = Annotated[float, Field(ge=0, le=5.0)]  # above top of rail, m
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(strict=True, extra="forbid", frozen=True)
+
+
+class Carbody(_Section):
+    length: Annotated[float, Field(gt=0, le=40.0)]
+    mass: Pos
+    pitch_inertia: Pos
+    half_pivot_distance: Pos
+    cg_height: Height
+    bending_frequency: Annotated[float, Field(gt=0, le=50.0)]
+    bending_damping_ratio: Ratio
+    neutral_axis_height: Height
+
+
+class Converter(_Section):
+    mass: Pos
+    mount_frequency: Pos
+    mount_damping_ratio: Ratio
+    height: Height
+
+
+class Bogie(_Section):
+    mass: Pos
+    pitch_inertia: Pos
+    half_wheelbase: Pos
+    cg_height: Height
+
+
+class Wheelset(_Section):
+    mass: Pos
+    axlebox_mass: NonNeg
+    wheel_radius: Annotated[float, Field(gt=0, le=1.0)]
+
+
+class WheelRail(_Section):
+    hertz_coefficient: Pos
+    longitudinal_creep_coefficient: Pos
+    half_contact_distance: Pos
+
+
+class Primary(_Section):
+    vertical_stiffness: Pos
+    vertical_damping: NonNeg
+    longitudinal_stiffness: Pos
+
+
+class Secondary(_Section):
+    vertical_stiffness: Pos
+    vertical_damping: NonNeg
+    longitudinal_stiffness: Pos
+    lateral_stiffness: Pos
+
+
+class TractionLink(_Section):
+    stiffness: NonNeg
+    height: Height
+
+
+class YawDamper(_Section):
+    damping: NonNeg
+    series_stiffness: Pos
+    height: Height
+    equivalent_frequency: Pos
+
+
+class SemiActiveDamper(_Section):
+    dampers_per_wheelset: Annotated[int, Field(ge=1, le=8)]
+    d_min: NonNeg
+    d_max: Pos
+    time_constant: Annotated[float, Field(ge=0, le=1.0)]
+
+    @model_validator(mode="after")
+    def _band(self):
+        if self.d_min > self.d_max:
+            raise ValueError(f"@semi_active_damper.d_min@{self.d_min!r}@<= semi_active_damper."
+                             f"d_max = {self.d_max:g} N s/m (d_min must not exceed d_max)")
+        return self
+
+
+class Track(_Section):
+    slab_length: Pos
+
+
+class Sensors(_Section):
+    """Accelerometer positions of Fig. 9 (car-body floor X from the car-body
+    centre, bogie-frame x from the bogie centre; forward positive)."""
+
+    carbody_positions: list[float] = [8.75, 0.0, -8.75]
+    bogie_positions: list[float] = [1.25, -1.25]
+
+
+class VehicleParams(_Section):
+    """All parameters of one vehicle, validated, in SI units.
+
+    Reduced models use the car-body, bogie, primary, secondary, traction
+    link, yaw damper and semi-active damper sections; the detailed Exudyn
+    model uses all of them.
+    """
+
+    carbody: Carbody
+    converter: Converter
+    bogie: Bogie
+    wheelset: Wheelset
+    wheel_rail: WheelRail
+    primary: Primary
+    secondary: Secondary
+    traction_link: TractionLink
+    yaw_damper: YawDamper
+    semi_active_damper: SemiActiveDamper
+    track: Track
+    sensors: Sensors = Sensors()
+    #: where the parameters came from (file path), and a hash of the file
+    source: str = "<memory>"
+    digest: str = ""
+
+    @model_validator(mode="after")
+    def _geometry(self):
+        c, b = self.carbody, self.bogie
+        checks = [
+            (b.half_wheelbase < c.half_pivot_distance, "bogie.half_wheelbase",
+             b.half_wheelbase, f"< carbody.half_pivot_distance = {c.half_pivot_distance:g} m "
+             "(the wheelbase must be shorter than the bogie distance)"),
+            (c.half_pivot_distance < c.length / 2, "carbody.half_pivot_distance",
+             c.half_pivot_distance, f"< carbody.length/2 = {c.length / 2:g} m "
+             "(the bogie pivots must lie under the car-body)"),
+            (self.converter.mass < c.mass, "converter.mass", self.converter.mass,
+             f"< carbody.mass = {c.mass:g} kg (the converter is part of the car-body mass)"),
+            (self.converter.height < c.cg_height + 2.0, "converter.height",
+             self.converter.height, "below the roof"),
+        ]
+        for pos in self.sensors.carbody_positions:
+            checks.append((abs(pos) <= c.length / 2, "sensors.carbody_positions", pos,
+                           f"|X| <= carbody.length/2 = {c.length / 2:g} m"))
+        for pos in self.sensors.bogie_positions:
+            checks.append((abs(pos) <= 3.0, "sensors.bogie_positions", pos,
+                           "|x| <= 3 m from the bogie centre"))
+        for ok, key, value, allowed in checks:
+            if not ok:
+                raise ValueError(f"@{key}@{value!r}@{allowed}")
+        if len(self.sensors.carbody_positions) != 3 or len(self.sensors.bogie_positions) != 2:
+            raise ValueError("@sensors@"
+                             f"{self.sensors.carbody_positions}, {self.sensors.bogie_positions}"
+                             "@3 car-body positions (front, centre, rear) and 2 bogie "
+                             "positions (front, rear end)")
+        return self
+
+
+def _format_errors(err: ValidationError, source: str) -> SapsInputError:
+    lines = []
+    first = None
+    for e in err.errors():
+        key = ".".join(str(p) for p in e["loc"])
+        msg = e["msg"].removeprefix("Value error, ")
+        if msg.startswith("@"):                      # our cross-field checks
+            _, key, value, allowed = msg.split("@", 3)
+            text = f"{source}: key '{key}': value {value} is not allowed; allowed: {allowed}"
+        elif e["type"] == "missing":
+            text = f"{source}: key '{key}' is missing; it is required"
+        elif e["type"] == "extra_forbidden":
+            allowed = _allowed_keys(e["loc"][:-1])
+            text = (f"{source}: key '{key}' is not known (value {e['input']!r}); "
+                    f"allowed keys here: {allowed}")
+        else:
+            text = f"{source}: key '{key}': value {e['input']!r}: {msg}"
+        lines.append(text)
+        first = first or (key, e.get("input"))
+    exc = SapsInputError("\n".join(lines))
+    exc.source, exc.key = source, first[0] if first else None
+    return exc
+
+
+def _allowed_keys(loc) -> str:
+    model = VehicleParams
+    for part in loc:
+        field = model.model_fields.get(str(part))
+        if field is None or not isinstance(field.annotation, type):
+            break
+        model = field.annotation
+    names = [n for n in model.model_fields if n not in ("source", "digest")]
+    return ", ".join(names)
+
+
+def vehicle_from_dict(data: dict, source: str = "<memory>") -> VehicleParams:
+    """Validate a parsed vehicle dict; raise :class:`SapsInputError` on any problem."""
+    for k in ("source", "digest"):
+        if k in data:
+            raise SapsInputError(f"key '{k}' is reserved", source=source, key=k)
+    try:
+        return VehicleParams(**data, source=source)
+    except ValidationError as err:
+        raise _format_errors(err, source) from None
+
+
+def load_vehicle(path: str | Path | None = None) -> VehicleParams:
+    """Load and validate a vehicle file (TOML); ``None`` gives the default vehicle."""
+    path = Path(path) if path is not None else DEFAULT_VEHICLE
+    src = str(path)
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise SapsInputError("vehicle file not found", source=src) from None
+    except OSError as exc:
+        raise SapsInputError(f"cannot read vehicle file: {exc.strerror}", source=src) from None
+    try:
+        data = tomllib.loads(raw.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise SapsInputError(f"not a valid TOML file: {exc}", source=src) from None
+    params = vehicle_from_dict(data, source=src)
+    return params.model_copy(update={"digest": hashlib.sha256(raw).hexdigest()[:16]})
+
+
+def with_changes(params: VehicleParams, **changes: float) -> VehicleParams:
+    """Return a re-validated copy with dotted-key changes, e.g.
+    ``with_changes(p, **{"traction_link.stiffness": 0.0})``."""
+    data = params.model_dump(exclude={"source", "digest"})
+    for dotted, value in changes.items():
+        section, key = dotted.split(".")
+        if section not in data or key not in data[section]:
+            raise SapsInputError("unknown parameter", key=dotted)
+        data[section][key] = value
+    return vehicle_from_dict(data, source=params.source + " (modified)")
