@@ -89,22 +89,50 @@ def cmd_modes(args):
     return 0
 
 
+def _design_from_args(args, p):
+    from .control import NoiseModel, design_lqg, resolve_controller
+    weights = resolve_controller(args.controller, getattr(args, "weights", None))
+    if weights is None:
+        return None
+    speed = args.design_speed
+    if not (1 <= speed <= 400):
+        raise SapsInputError("design speed out of range", key="--design-speed", value=speed,
+                             allowed="1..400 km/h")
+    if not (args.sensor_sigma > 0):
+        raise SapsInputError("sensor noise model must be > 0", key="--sensor-sigma",
+                             value=args.sensor_sigma, allowed="> 0 m/s^2")
+    name = "custom" if getattr(args, "weights", None) else args.controller
+    return design_lqg(p, weights, design_model=args.design_model, speed=speed / 3.6,
+                      noise=NoiseModel(sensor_sigma=args.sensor_sigma), name=name,
+                      controller_rate=args.rate)
+
+
 def cmd_run(args):
-    from .simulate import RunSettings, evaluate, run_summary, simulate_passive
+    from .simulate import RunSettings, evaluate, run_summary, simulate
     p = _vehicle(args)
-    if args.controller != "passive":
-        raise SapsInputError("controller not available in this version", key="--controller",
-                             value=args.controller, allowed="passive")
+    if not (200 <= args.rate <= 1e5):
+        raise SapsInputError("rate out of range", key="--rate", value=args.rate,
+                             allowed="200..100000 Hz")
+    if args.sensor_noise < 0:
+        raise SapsInputError("sensor noise must not be negative", key="--sensor-noise",
+                             value=args.sensor_noise, allowed=">= 0 m/s^2")
     settings = RunSettings(model=args.model, speed=args.speed / 3.6, duration=args.duration,
-                           seed=args.seed, track=args.track, dt=args.dt).check()
-    result = simulate_passive(p, settings)
-    summary = run_summary(result, evaluate(result))
+                           seed=args.seed, track=args.track, dt=1.0 / args.rate,
+                           controller="custom" if args.weights else args.controller).check()
+    design = _design_from_args(args, p)
+    result = simulate(p, settings, design=design, dampers=args.dampers,
+                      sensor_noise=args.sensor_noise, lag=args.lag, estimator=args.estimator)
+    summary = run_summary(result, evaluate(result), p)
+    if design is not None:
+        summary["design_model"] = args.design_model
     if args.out:
         _write_run(Path(args.out), result, summary)
     if args.json:
         _emit_json(summary)
         return 0
-    print(f"saps run: {settings.model} model, {summary['controller']}, "
+    ctrl = summary["controller"] + (f" (designed on {args.design_model}, {args.dampers})"
+                                     if design is not None else "")
+    print(f"saps run: {settings.model} model, {ctrl}, "
           f"{summary['speed_kmh']:.1f} km/h, {settings.duration:g} s, track {settings.track}, "
           f"seed {settings.seed}")
     bands = list(summary["band_rms"]["front"])
@@ -112,10 +140,99 @@ def cmd_run(args):
     for pos in summary["nmvz"]:
         row = " ".join(f"{summary['band_rms'][pos][b]:12.4f}" for b in bands)
         print(f"{pos:>8} {summary['nmvz'][pos]:7.3f} {row}")
+    if "dampers" in summary:
+        d = summary["dampers"]
+        print(f"dampers: peak force {d['max_force_overall_n'] / 1e3:.2f} kN, at d_min "
+              f"{100 * d['share_at_d_min']:.0f}% / at d_max {100 * d['share_at_d_max']:.0f}% of the "
+              f"time, RMS reference {np.mean(d['rms_reference_n']) / 1e3:.2f} kN, "
+              f"applied {np.mean(d['rms_applied_n']) / 1e3:.2f} kN per wheelset")
     print(f"(band RMS in m/s^2; wall time {summary['wall_time_s']:.2f} s)")
     if args.out:
         print(f"time histories and settings written to {args.out}")
     return 0
+
+
+def cmd_design(args):
+    p = _vehicle(args)
+    design = _design_from_args(args, p)
+    if design is None:
+        raise SapsInputError("the passive vehicle has no controller to design",
+                             key="--controller", value="passive",
+                             allowed="a preset (cz, ctheta, q, tz, ttheta, Q1, Q2, ...) or --weights")
+    out = design.summary()
+    if args.json:
+        _emit_json(out)
+        return 0
+    g = out["gain_norms"]
+    print(f"LQG {out['controller']} on the {out['design_model']} model, weights {out['weights']}, "
+          f"R = {out['R']:g}, Kalman noise at {out['design_speed_kmh']:.0f} km/h")
+    print(f"|K_lqr|_2 = {g['K_lqr']:.4g}, |K_kalman|_2 = {g['K_kalman']:.4g}")
+    for title, key in (("closed-loop poles (plant + observer)", "poles_closed_loop"),
+                       ("observer poles", "poles_observer")):
+        print(title + ":")
+        for z in out[key]:
+            print(f"  {z['re']:11.3f} {z['im']:+11.3f}j   f = {z['frequency_hz']:7.3f} Hz, "
+                  f"zeta = {z['damping_ratio']:.3f}")
+    return 0
+
+
+def cmd_tune(args):
+    from .tune import Tuner, TuneSettings
+    p = _vehicle(args)
+    seeds = tuple(int(s) for s in _parse_range(args.seeds, "--seeds"))
+    if args.duration < 5:
+        raise SapsInputError("duration too short", key="--duration", value=args.duration,
+                             allowed=">= 5 s")
+    tuner = Tuner(p, TuneSettings(preset=args.preset, model=args.model, seeds=seeds,
+                                  duration=args.duration))
+    result = tuner.run()
+    result["check_other_speeds"] = tuner.check_speeds(result["weights"])
+    if args.write:
+        _store_tuned(result, args)
+    if args.json:
+        _emit_json(result)
+        return 0
+    for st in result["steps"]:
+        w = ", ".join(f"{k}={v:.3g}" for k, v in st["weights"].items()) or "passive"
+        print(f"{st['step']:>26}  {w:48s} cost {st['cost']:.3f}  front {st['ratio_front']:.3f} "
+              f"centre {st['ratio_centre']:.3f}  peak {st['peak_force_n'] / 1e3:.2f} kN")
+    r = result["result"]
+    print(f"{args.preset}-tuned: {result['weights']}: N_MVz front {100 * (r['ratio_front'] - 1):+.0f}%, "
+          f"centre {100 * (r['ratio_centre'] - 1):+.0f}%, peak force {r['peak_force_n'] / 1e3:.2f} kN")
+    for c in result["check_other_speeds"]:
+        print(f"  at {c['speed_kmh']:g} km/h: front {100 * (c['ratio_front'] - 1):+.0f}%, "
+              f"centre {100 * (c['ratio_centre'] - 1):+.0f}%, peak {c['peak_force_n'] / 1e3:.2f} kN")
+    return 0
+
+
+def _store_tuned(result, args):
+    """Write the tuned preset into models/controllers.toml (atomically)."""
+    import tomllib
+    from .control import TUNED_FILE
+    from .io import atomic_write_text
+    data = tomllib.loads(TUNED_FILE.read_text()) if TUNED_FILE.exists() else {}
+    presets = data.get("preset", {})
+    r = result["result"]
+    presets[f"{args.preset}-tuned"] = {
+        "weights": result["weights"],
+        "command": f"saps tune --preset {args.preset} --model {args.model} --seeds {args.seeds} "
+                   f"--duration {args.duration:g} --write",
+        "ratio_front": r["ratio_front"], "ratio_centre": r["ratio_centre"],
+        "peak_force_n": r["peak_force_n"], "saps_version": __version__}
+    lines = ["# LQG weight presets found by `saps tune` (the paper's procedure, §4-5.1).",
+             "# Written by `saps tune --write`; each entry names the command that reproduces it.",
+             "# R = 1e-4 on every wheelset force (Eq. 19), as in the paper.", ""]
+    for name, e in sorted(presets.items()):
+        lines.append(f'[preset."{name}"]')
+        lines.append(f'command = "{e["command"]}"')
+        for k in ("ratio_front", "ratio_centre", "peak_force_n"):
+            lines.append(f"{k} = {float(e[k]):.6g}")
+        lines.append(f'saps_version = "{e["saps_version"]}"')
+        lines.append(f'[preset."{name}".weights]')
+        for k, v in e["weights"].items():
+            lines.append(f"{k} = {float(v):.6g}")
+        lines.append("")
+    atomic_write_text(TUNED_FILE, "\n".join(lines))
 
 
 def _write_run(out: Path, result, summary):
@@ -140,6 +257,7 @@ def _unit(name: str) -> str:
 
 def cmd_track(args):
     from . import track
+    p = _vehicle(args)
     spec = args.spectrum
     if args.band:
         spec += f"@{args.band}"
@@ -149,7 +267,8 @@ def cmd_track(args):
                                  value=args.slab_amplitude, allowed=">= 0 m")
         if args.slab_amplitude > 0:
             spec += f"+slab={args.slab_amplitude:g}"
-    profile = track.build_profile(spec, length=args.length, dx=args.dx, seed=args.seed)
+    profile = track.build_profile(spec, length=args.length, dx=args.dx, seed=args.seed,
+                                  slab_length=p.track.slab_length)
     profile.to_csv(args.out)
     rms = float(np.sqrt(np.mean((profile.z - profile.z.mean()) ** 2)))
     print(f"wrote {args.out}: {len(profile.x)} points, {profile.x[-1]:g} m, "
@@ -159,6 +278,8 @@ def cmd_track(args):
 
 def cmd_comfort(args):
     from . import comfort
+    if args.vehicle:
+        _vehicle(args)          # the vehicle is not needed, but a given file is checked
     bands = _parse_bands(args.bands)
     report = comfort.comfort_of_csv(args.file, bands=bands)
     if args.json:
@@ -226,17 +347,51 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--undamped", action="store_true", help="undamped modes (K, M only)")
     sp.add_argument("--json", action="store_true", help="print one JSON object")
 
+    def add_controller(sp):
+        sp.add_argument("--controller", default="passive", metavar="NAME",
+                        help="passive, cz, ctheta, q, tz, ttheta, Q1, Q2, Q1-tuned, Q2-tuned")
+        sp.add_argument("--weights", metavar="NAME=VALUE,...",
+                        help="own LQR weights instead of a preset, e.g. cz=1e7,q=2e5")
+        sp.add_argument("--design-model", choices=("coupling", "classic"), default="coupling")
+        sp.add_argument("--design-speed", type=float, default=230.0, metavar="KMH",
+                        help="speed of the Kalman process-noise model (default 230)")
+        sp.add_argument("--sensor-sigma", type=float, default=0.02, metavar="M/S2",
+                        help="accelerometer noise assumed by the Kalman filter (default 0.02)")
+        sp.add_argument("--rate", type=float, default=1000.0, metavar="HZ",
+                        help="controller (and sampling) rate, default 1000 Hz")
+
     sp = add("run", "time simulation of one case on a synthesized track", cmd_run)
     sp.add_argument("--model", choices=("classic", "coupling"), default="coupling")
-    sp.add_argument("--controller", default="passive")
+    add_controller(sp)
+    sp.add_argument("--dampers", choices=("semi-active", "active"), default="semi-active",
+                    help="semi-active (Eq. 2-3) or an ideal actuator (reference only)")
+    sp.add_argument("--lag", choices=("force", "coefficient"), default="force",
+                    help="Eq. 3 lag on the force (paper) or on the damping coefficient")
+    sp.add_argument("--sensor-noise", type=float, default=0.0, metavar="M/S2",
+                    help="white noise added to the accelerometers in the run")
+    sp.add_argument("--estimator", choices=("kalman", "true"), default="kalman",
+                    help="state for the LQR: Kalman estimate, or the true state (diagnostic)")
     sp.add_argument("--speed", type=float, required=True, metavar="KMH", help="1..400 km/h")
     sp.add_argument("--duration", type=float, default=60.0, metavar="S", help=">= 5 s (default 60)")
     sp.add_argument("--seed", type=int, default=1, metavar="N")
     sp.add_argument("--track", default=DEFAULT_TRACK, metavar="SPEC",
                     help=f"track spec (default {DEFAULT_TRACK}); see docs/track.md")
-    sp.add_argument("--dt", type=float, default=1e-3, metavar="S", help="time step (default 1 ms)")
     sp.add_argument("--json", action="store_true")
     sp.add_argument("--out", metavar="DIR", help="write time histories (CSV) and settings (JSON)")
+
+    sp = add("design", "design an LQG controller and print gains and poles", cmd_design)
+    add_controller(sp)
+    sp.add_argument("--json", action="store_true")
+
+    sp = add("tune", "tune Q1/Q2 weights by the paper's procedure (one at a time, then combine)",
+             cmd_tune)
+    sp.add_argument("--preset", choices=("Q1", "Q2"), default="Q2")
+    sp.add_argument("--model", default="coupling", help="plant: coupling or classic")
+    sp.add_argument("--seeds", default="1,2,3", metavar="N,N,...")
+    sp.add_argument("--duration", type=float, default=30.0, metavar="S")
+    sp.add_argument("--write", action="store_true",
+                    help="store the result as PRESET-tuned in models/controllers.toml")
+    sp.add_argument("--json", action="store_true")
 
     sp = add("track", "synthesize a vertical track profile and write it as CSV", cmd_track)
     sp.add_argument("--spectrum", required=True, metavar="NAME",

@@ -182,19 +182,21 @@ class VehicleParams(_Section):
         return self
 
 
-def _format_errors(err: ValidationError, source: str) -> SapsInputError:
+def _format_errors(err: ValidationError, source: str, root=None) -> SapsInputError:
+    """One SapsInputError listing every problem: file, dotted key, value, allowed."""
+    root = root or VehicleParams
     lines = []
     first = None
     for e in err.errors():
         key = ".".join(str(p) for p in e["loc"])
         msg = e["msg"].removeprefix("Value error, ")
-        if msg.startswith("@"):                      # our cross-field checks
+        if msg.startswith("@"):                      # cross-field checks: @key@value@allowed
             _, key, value, allowed = msg.split("@", 3)
             text = f"{source}: key '{key}': value {value} is not allowed; allowed: {allowed}"
         elif e["type"] == "missing":
             text = f"{source}: key '{key}' is missing; it is required"
         elif e["type"] == "extra_forbidden":
-            allowed = _allowed_keys(e["loc"][:-1])
+            allowed = _allowed_keys(root, e["loc"][:-1])
             text = (f"{source}: key '{key}' is not known (value {e['input']!r}); "
                     f"allowed keys here: {allowed}")
         else:
@@ -202,12 +204,13 @@ def _format_errors(err: ValidationError, source: str) -> SapsInputError:
         lines.append(text)
         first = first or (key, e.get("input"))
     exc = SapsInputError("\n".join(lines))
-    exc.source, exc.key = source, first[0] if first else None
+    exc.source = source
+    exc.key, exc.value = first if first else (None, None)
     return exc
 
 
-def _allowed_keys(loc) -> str:
-    model = VehicleParams
+def _allowed_keys(root, loc) -> str:
+    model = root
     for part in loc:
         field = model.model_fields.get(str(part))
         if field is None or not isinstance(field.annotation, type):
@@ -217,33 +220,44 @@ def _allowed_keys(loc) -> str:
     return ", ".join(names)
 
 
-def vehicle_from_dict(data: dict, source: str = "<memory>") -> VehicleParams:
-    """Validate a parsed vehicle dict; raise :class:`SapsInputError` on any problem."""
+def validate_model(cls, data: dict, source: str = "<memory>"):
+    """Validate a parsed dict into the pydantic model ``cls`` (with fields
+    ``source`` and ``digest``); raise :class:`SapsInputError` on any problem."""
     for k in ("source", "digest"):
         if k in data:
             raise SapsInputError(f"key '{k}' is reserved", source=source, key=k)
     try:
-        return VehicleParams(**data, source=source)
+        return cls(**data, source=source)
     except ValidationError as err:
-        raise _format_errors(err, source) from None
+        raise _format_errors(err, source, root=cls) from None
 
 
-def load_vehicle(path: str | Path | None = None) -> VehicleParams:
-    """Load and validate a vehicle file (TOML); ``None`` gives the default vehicle."""
-    path = Path(path) if path is not None else DEFAULT_VEHICLE
+def load_toml_model(cls, path: Path, what: str):
+    """Read a TOML file and validate it into ``cls``; the digest is a hash of the file."""
     src = str(path)
     try:
-        raw = path.read_bytes()
+        raw = Path(path).read_bytes()
     except FileNotFoundError:
-        raise SapsInputError("vehicle file not found", source=src) from None
+        raise SapsInputError(f"{what} not found", source=src) from None
     except OSError as exc:
-        raise SapsInputError(f"cannot read vehicle file: {exc.strerror}", source=src) from None
+        raise SapsInputError(f"cannot read {what}: {exc.strerror}", source=src) from None
     try:
         data = tomllib.loads(raw.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise SapsInputError(f"not a valid TOML file: {exc}", source=src) from None
-    params = vehicle_from_dict(data, source=src)
-    return params.model_copy(update={"digest": hashlib.sha256(raw).hexdigest()[:16]})
+    obj = validate_model(cls, data, source=src)
+    return obj.model_copy(update={"digest": hashlib.sha256(raw).hexdigest()[:16]})
+
+
+def vehicle_from_dict(data: dict, source: str = "<memory>") -> VehicleParams:
+    """Validate a parsed vehicle dict; raise :class:`SapsInputError` on any problem."""
+    return validate_model(VehicleParams, data, source)
+
+
+def load_vehicle(path: str | Path | None = None) -> VehicleParams:
+    """Load and validate a vehicle file (TOML); ``None`` gives the default vehicle."""
+    return load_toml_model(VehicleParams, Path(path) if path is not None else DEFAULT_VEHICLE,
+                           "vehicle file")
 
 
 def with_changes(params: VehicleParams, **changes: float) -> VehicleParams:

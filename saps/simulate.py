@@ -87,7 +87,8 @@ def track_inputs(model: ReducedModel, settings: RunSettings):
     t = np.arange(n) * settings.dt
     length = track.required_length(settings.speed, t[-1], model.axle_positions)
     profile = track.build_profile(settings.track, length=length, dx=settings.track_dx,
-                                  seed=settings.seed)
+                                  seed=settings.seed,
+                                  slab_length=model.params.track.slab_length)
     zw, dzw = track.wheelset_inputs(profile, settings.speed, t, model.axle_positions)
     return t, zw, dzw, profile
 
@@ -121,7 +122,8 @@ def discretise(A, Bu, G, h):
 
 def simulate(params: VehicleParams, settings: RunSettings, design=None,
              dampers: str = "semi-active", sensor_noise: float = 0.0,
-             lag: str = "force") -> Result:
+             lag: str = "force", estimator: str = "kalman",
+             time_constant: float | None = None) -> Result:
     """Run a reduced model (``settings.model``) passive or in closed loop.
 
     Parameters
@@ -133,6 +135,11 @@ def simulate(params: VehicleParams, settings: RunSettings, design=None,
         for reference only.
     sensor_noise : float
         Standard deviation of white accelerometer noise [m/s^2].
+    estimator : {"kalman", "true"}
+        ``"true"`` feeds the LQR with the plant's true state (a diagnostic:
+        what the Kalman filter costs).
+    time_constant : float, optional
+        Override of the damper lag T_r [s] (diagnostic; 0 = no lag).
 
     The controller, the dampers and the plant all step at ``settings.dt``.
     At sample k the sensors see the force held since k-1; the controller
@@ -145,6 +152,9 @@ def simulate(params: VehicleParams, settings: RunSettings, design=None,
     if dampers not in ("semi-active", "active"):
         raise SapsInputError("unknown damper model", key="--dampers", value=dampers,
                              allowed="semi-active, active")
+    if estimator not in ("kalman", "true"):
+        raise SapsInputError("unknown estimator", key="--estimator", value=estimator,
+                             allowed="kalman, true")
     wall0 = _time.perf_counter()
     controlled = design is not None
     model = build_reduced(params, settings.model, semi_active=controlled)
@@ -166,6 +176,12 @@ def simulate(params: VehicleParams, settings: RunSettings, design=None,
     else:
         ctrl = DiscreteLQG(design, h)
         sad = SemiActiveDampers.from_params(params, step=h, lag=lag)
+        if time_constant is not None:
+            sad = SemiActiveDampers(n=sad.n, d_min=sad.d_min, d_max=sad.d_max,
+                                    time_constant=time_constant, step=h, lag=lag,
+                                    per_wheelset=sad.per_wheelset)
+        true_state = estimator == "true"
+        Kgain = design.K
         Lw = params.bogie.half_wheelbase
         # elongation speed of wheelset j's dampers: bogie point minus axle
         V = np.zeros((4, n))
@@ -190,6 +206,8 @@ def simulate(params: VehicleParams, settings: RunSettings, design=None,
             if noise is not None:
                 ys = ys + noise[k]
             uref = ctrl.step(ys, u)
+            if true_state:
+                uref = -(Kgain @ x)
             v = np.repeat(V @ x - dzw[:, k], k_rep)
             if dampers == "active":
                 f = np.repeat(uref / k_rep, k_rep)
@@ -231,7 +249,7 @@ def simulate(params: VehicleParams, settings: RunSettings, design=None,
     meta = {"wall_time_s": _time.perf_counter() - wall0, "track_source": profile.source,
             "vehicle": params.source, "vehicle_digest": params.digest,
             "dampers": dampers if controlled else "passive", "sensor_noise": sensor_noise,
-            "lag": lag}
+            "lag": lag, "estimator": estimator}
     if controlled:
         meta["design"] = design.summary()
     return Result(t=t_out, channels=channels, settings=settings, meta=meta)

@@ -991,7 +991,8 @@ def parse_track_spec(spec: str) -> TrackSpec:
                      slab_a1=_parse_slab(spec, parts[1]))
 
 
-def build_profile(spec, length: float, dx: float, seed) -> Profile:
+def build_profile(spec, length: float, dx: float, seed,
+                  slab_length: float = SLAB_LENGTH) -> Profile:
     r"""Build the profile described by a track spec.
 
     Parameters
@@ -1006,6 +1007,9 @@ def build_profile(spec, length: float, dx: float, seed) -> Profile:
         Seed.  The broadband part uses ``default_rng(seed)`` (exactly
         :func:`synthesize`), the slab part ``default_rng((seed, 1))``, so the
         two are independent streams.
+    slab_length : float
+        Slab spacing L_s [m] of the slab component (the vehicle file's
+        ``track.slab_length``; default 5.45 m).
 
     Returns
     -------
@@ -1031,27 +1035,23 @@ def build_profile(spec, length: float, dx: float, seed) -> Profile:
         return prof
     if ts.kind == "harmonic":
         return harmonic_profile(length, dx, ts.wavelength, ts.amplitude)
-    if ts.kind in ("slab", "spectrum+slab"):
-        shortest = SLAB_LENGTH / len(SLAB_AMPLITUDES)
-        if dx > shortest / 4.0 * (1 + 1e-12):
-            raise SapsInputError("grid step too coarse for the slab harmonics", key="dx",
-                                 value=dx, allowed=f"<= {shortest / 4.0:.6g} m "
-                                                   "(L_s/3/4)")
-    if ts.kind == "slab":
-        x = np.arange(_n_grid(length, dx)) * dx
-        return Profile(x, slab_profile(x, amplitudes=ts.slab_amplitudes, seed=slab_seed,
-                                         phases=SLAB_PHASES[:len(ts.slab_amplitudes)]),
-                       f"slab a1={ts.slab_a1:g} m, jitter {SLAB_JITTER:g}, sine phases "
-                       f"(continuous at joints), seed {slab_seed}")
-    broad = synthesize(ts.spectrum, length, dx, seed, band=ts.band)
     if ts.kind == "spectrum":
-        return broad
-    slab = Profile(broad.x, slab_profile(broad.x, amplitudes=ts.slab_amplitudes,
-                                         seed=slab_seed,
-                                         phases=SLAB_PHASES[:len(ts.slab_amplitudes)]),
-                   f"slab a1={ts.slab_a1:g} m, jitter {SLAB_JITTER:g}, sine phases "
-                   f"(continuous at joints), seed {slab_seed}")
-    return broad + slab
+        return synthesize(ts.spectrum, length, dx, seed, band=ts.band)
+    # slab component, alone or on top of a broadband spectrum
+    L_s = _positive("slab_length", slab_length)
+    n_harm = len(ts.slab_amplitudes)
+    if dx > L_s / n_harm / 4.0 * (1 + 1e-12):
+        raise SapsInputError("grid step too coarse for the slab harmonics", key="dx",
+                             value=dx, allowed=f"<= {L_s / n_harm / 4.0:.6g} m "
+                                               f"(L_s/{n_harm}/4)")
+    broad = (synthesize(ts.spectrum, length, dx, seed, band=ts.band)
+             if ts.kind == "spectrum+slab" else None)
+    x = broad.x if broad is not None else np.arange(_n_grid(length, dx)) * dx
+    slab = Profile(x, slab_profile(x, slab_length=L_s, amplitudes=ts.slab_amplitudes,
+                                   seed=slab_seed, phases=SLAB_PHASES[:n_harm]),
+                   f"slab L_s={L_s:g} m a1={ts.slab_a1:g} m, jitter {SLAB_JITTER:g}, sine "
+                   f"phases (continuous at joints), seed {slab_seed}")
+    return slab if broad is None else broad + slab
 
 
 # --------------------------------------------------------------------------

@@ -115,3 +115,21 @@ def test_design_is_stable_and_discrete_loop_checked(p):
     # the classic design model works too
     d = design_lqg(p, PAPER_PRESETS["Q1"], design_model="classic")
     assert d.model.kind == "classic"
+
+
+def test_tuned_presets_round_trip(tmp_path, monkeypatch):
+    """`saps tune --write` stores weights that `--controller NAME-tuned` reads back."""
+    import argparse
+    import saps.control as ctl
+    from saps.cli import _store_tuned
+    f = tmp_path / "controllers.toml"
+    monkeypatch.setattr(ctl, "TUNED_FILE", f)
+    result = {"weights": {"ctheta": 2.5e5, "q": 3.16e6},
+              "result": {"ratio_front": 0.43, "ratio_centre": 0.24, "peak_force_n": 3049.0}}
+    args = argparse.Namespace(preset="Q1", model="coupling", seeds="1,2,3", duration=30.0)
+    _store_tuned(result, args)
+    result2 = {**result, "weights": {"ctheta": 2.5e5, "q": 3.16e6, "tz": 1e6, "ttheta": 1e6}}
+    _store_tuned(result2, argparse.Namespace(**{**vars(args), "preset": "Q2"}))
+    presets = ctl.tuned_presets(f)
+    assert presets == {"Q1-tuned": result["weights"], "Q2-tuned": result2["weights"]}
+    assert "saps tune --preset Q2" in f.read_text()

@@ -1,0 +1,45 @@
+"""Per-step cost of the controller (DiscreteLQG.step) plus the damper update
+(SemiActiveDampers.update) in Python, as Exudyn's pre-step hook will call them.
+
+Goal (issue 3): under 20 us per step.  Run:  .venv/bin/python benchmarks/controller_step.py
+"""
+
+import time
+
+import numpy as np
+
+from saps.control import PAPER_PRESETS, DiscreteLQG, design_lqg
+from saps.damper import SemiActiveDampers
+from saps.params import load_vehicle
+
+
+def main(n=50_000, repeats=5):
+    p = load_vehicle()
+    design = design_lqg(p, PAPER_PRESETS["Q2"], name="Q2")
+    ctrl = DiscreteLQG(design, 1e-3)
+    dampers = SemiActiveDampers.from_params(p, step=1e-3)
+    rng = np.random.default_rng(0)
+    ys = rng.standard_normal((n, 7)) * 0.1
+    v = rng.standard_normal((n, 8)) * 0.02
+    results = {}
+    for label, with_damper in (("controller only", False), ("controller + dampers", True)):
+        best = np.inf
+        for _ in range(repeats):
+            ctrl.reset()
+            dampers.reset()
+            u = np.zeros(4)
+            t0 = time.perf_counter()
+            for k in range(n):
+                uref = ctrl.step(ys[k], u)
+                if with_damper:
+                    f = dampers.update(dampers.share_reference(uref), v[k])
+                    u = dampers.wheelset_forces(f)
+            best = min(best, (time.perf_counter() - t0) / n)
+        results[label] = best
+    for label, dt in results.items():
+        print(f"{label:>22}: {dt * 1e6:6.1f} us per step (best of {repeats} x {n} steps)")
+    print(f"goal: < 20 us per step -> {'met' if results['controller + dampers'] < 20e-6 else 'NOT met'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,194 @@
+"""Tuning of the LQG weights by the paper's own procedure (§4, §5.1).
+
+1. One at a time: each weight of the preset's structure alone, scanned on a
+   log grid around the paper's value (R fixed).
+2. Combine: start from the one-at-a-time optima and refine by coordinate
+   descent (each weight x/÷ sqrt(10), x/÷ 10 or 0, then x/÷ 2), keeping the
+   structure (Q1: car-body weights only).  Q2 is built from Q1 as Eq. 20
+   builds it: the Q1 result plus the bogie weights, each scanned on top of
+   Q1 and kept at the largest value that costs at most 2 % more than Q1 on
+   the tuning plant (see :meth:`Tuner._bogie_weight`), then the car-body
+   weights refined again with the bogie weights in place.
+
+Objective: mean over track seeds of the N_MVz ratio to the passive vehicle
+at the car-body front and centre, at the tuning speed (230 km/h), with the
+peak semi-active damper force kept below ``force_limit`` (5 kN, §5.1) by a
+penalty.  The function evaluations are closed-loop reduced-model runs
+(:func:`saps.simulate.simulate`).
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .control import PAPER_PRESETS, ControllerDesignError, design_lqg
+from .errors import SapsInputError
+from .params import VehicleParams
+from .simulate import RunSettings, damper_statistics, evaluate, simulate
+
+STRUCTURES = {"Q1": ("cz", "ctheta", "q"), "Q2": ("cz", "ctheta", "q", "tz", "ttheta")}
+GRID = 10.0 ** np.arange(-2.0, 2.01, 0.5)        # x paper value, one-at-a-time scan
+FORCE_LIMIT = 5000.0                             # N, peak damper force (§5.1)
+
+
+@dataclass
+class TuneSettings:
+    preset: str = "Q2"
+    model: str = "coupling"                      # plant (and design model)
+    speed: float = 230 / 3.6                     # where the objective is evaluated
+    design_speed: float = 230 / 3.6              # Kalman noise model; gains fixed over speed
+    seeds: tuple = (1, 2, 3)
+    duration: float = 30.0
+    force_limit: float = FORCE_LIMIT
+    passes: int = 2
+    q2_tolerance: float = 0.02                   # see Tuner._bogie_weight
+
+
+@dataclass
+class Evaluation:
+    weights: dict
+    cost: float
+    ratio_front: float
+    ratio_centre: float
+    peak_force: float
+    feasible: bool
+    note: str = ""
+
+    def to_json(self):
+        return {"weights": self.weights, "cost": self.cost, "ratio_front": self.ratio_front,
+                "ratio_centre": self.ratio_centre, "peak_force_n": self.peak_force,
+                "feasible": self.feasible, "note": self.note}
+
+
+@dataclass
+class Tuner:
+    params: VehicleParams
+    settings: TuneSettings
+    log: list = field(default_factory=list)
+    _cache: dict = field(default_factory=dict)
+    _passive: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.settings.preset not in STRUCTURES:
+            raise SapsInputError("unknown tuning preset", key="--preset", value=self.settings.preset,
+                                 allowed=", ".join(STRUCTURES))
+        if self.settings.model not in ("coupling", "classic"):
+            raise SapsInputError("tuning plant not available", key="--model",
+                                 value=self.settings.model,
+                                 allowed="coupling, classic (the detailed plant comes with issue 5)")
+
+    def _run_settings(self, seed):
+        s = self.settings
+        return RunSettings(model=s.model, speed=s.speed, duration=s.duration, seed=seed)
+
+    def passive(self, seed):
+        if seed not in self._passive:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                self._passive[seed] = evaluate(simulate(self.params, self._run_settings(seed)))["nmvz"]
+        return self._passive[seed]
+
+    def evaluate(self, weights: dict, step: str) -> Evaluation:
+        key = tuple(sorted((k, float(v)) for k, v in weights.items() if v > 0))
+        if key in self._cache:
+            ev = self._cache[key]
+        else:
+            ev = self._evaluate(dict(key))
+            self._cache[key] = ev
+        self.log.append({"step": step, **ev.to_json()})
+        return ev
+
+    def _evaluate(self, weights: dict) -> Evaluation:
+        s = self.settings
+        if not weights:
+            return Evaluation({}, 1.0, 1.0, 1.0, 0.0, True, "passive")
+        try:
+            design = design_lqg(self.params, weights, design_model=s.model, speed=s.design_speed)
+        except ControllerDesignError as exc:
+            return Evaluation(weights, np.inf, np.nan, np.nan, np.nan, False, str(exc))
+        rf, rc, peak = [], [], 0.0
+        for seed in s.seeds:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                res = simulate(self.params, self._run_settings(seed), design=design)
+                nm = evaluate(res)["nmvz"]
+            ref = self.passive(seed)
+            rf.append(nm["front"] / ref["front"])
+            rc.append(nm["centre"] / ref["centre"])
+            peak = max(peak, damper_statistics(res, self.params)["max_force_overall_n"])
+        ratio_f, ratio_c = float(np.mean(rf)), float(np.mean(rc))
+        cost = 0.5 * (ratio_f + ratio_c)
+        feasible = peak <= s.force_limit
+        if not feasible:
+            cost += 10.0 * (peak / s.force_limit - 1.0)
+        return Evaluation(weights, float(cost), ratio_f, ratio_c, float(peak), feasible)
+
+    def _scan(self, base: dict, name: str, centre: float, step: str) -> float:
+        """One weight on top of ``base`` over the log grid; its best value
+        (0 when no grid value improves on ``base``)."""
+        ref = self.evaluate(base, step + " (start)")
+        trials = [self.evaluate({**base, name: centre * g}, f"{step} {name}") for g in GRID]
+        best = min(trials, key=lambda e: e.cost)
+        return best.weights.get(name, 0.0) if best.cost < ref.cost - 1e-4 else 0.0
+
+    def _bogie_weight(self, base: dict, base_cost: float, name: str, centre: float) -> float:
+        """Q2 keeps its structure: each bogie weight is added on top of Q1 at
+        the largest grid value that costs at most ``q2_tolerance`` more than
+        Q1 on the tuning plant.  On a plant that *is* the design model the
+        bogie weights cannot pay off (the paper's case for Q2 is robustness to
+        the model error of the real vehicle), so the best value would be 0."""
+        trials = [self.evaluate({**base, name: centre * g}, f"on top of Q1 {name}") for g in GRID]
+        ok = [e for e in trials if e.feasible and e.cost <= base_cost * (1 + self.settings.q2_tolerance)]
+        return max((e.weights[name] for e in ok), default=centre * GRID[0])
+
+    def _descent(self, current: dict, names, tag: str):
+        best = self.evaluate(current, f"{tag} start")
+        factors = [(0.1, 10**-0.5, 10**0.5, 10.0), (0.5, 2.0), (0.5, 2.0)]
+        for p, fs in enumerate(factors[:self.settings.passes + 1]):
+            improved = False
+            for name in names:
+                base = current.get(name, 0.0)
+                options = [base * f for f in fs] + [0.0] if base > 0 else [
+                    PAPER_PRESETS["Q2"][name] * g for g in (0.1, 1.0, 10.0)]
+                for val in options:
+                    trial = {k: v for k, v in {**current, name: val}.items() if v > 0}
+                    ev = self.evaluate(trial, f"{tag} pass {p + 1} {name}")
+                    if ev.cost < best.cost - 1e-4:
+                        best, current, improved = ev, trial, True
+            if not improved and p > 0:
+                break
+        return current, best
+
+    def run(self) -> dict:
+        """Q1: the car-body weights one at a time, combined, then refined.
+        Q2 (as Eq. 20 builds Q2 from Q1): the Q1 result plus the bogie
+        weights, each scanned on top of it, combined, then all refined."""
+        paper = PAPER_PRESETS["Q2"]
+        single = {}
+        for name in STRUCTURES["Q1"]:
+            single[name] = self._scan({}, name, paper[name], "one-at-a-time")
+        current = {k: v for k, v in single.items() if v > 0}
+        current, best = self._descent(current, STRUCTURES["Q1"], "Q1 combine")
+        if self.settings.preset == "Q2":
+            q1, q1_cost = dict(current), best.cost
+            for name in ("tz", "ttheta"):
+                single[name] = self._bogie_weight(q1, q1_cost, name, paper[name])
+            current = {**q1, **{k: single[k] for k in ("tz", "ttheta") if single[k] > 0}}
+            current, best = self._descent(current, STRUCTURES["Q1"], "Q2 combine (car-body)")
+        return {"preset": self.settings.preset, "weights": dict(sorted(current.items())),
+                "result": best.to_json(), "one_at_a_time": single, "steps": self.log,
+                "settings": {"model": self.settings.model, "speed_kmh": self.settings.speed * 3.6,
+                             "seeds": list(self.settings.seeds), "duration_s": self.settings.duration,
+                             "force_limit_n": self.settings.force_limit, "R": 1e-4}}
+
+    def check_speeds(self, weights: dict, speeds_kmh=(157, 200, 300)) -> list:
+        """N_MVz ratios of the tuned weights at other speeds (the same seeds)."""
+        out = []
+        for v in speeds_kmh:
+            t = Tuner(self.params, replace(self.settings, speed=v / 3.6))
+            ev = t.evaluate(weights, f"check {v} km/h")
+            out.append({"speed_kmh": v, **ev.to_json()})
+        return out

@@ -1,0 +1,78 @@
+"""Closed loop on the reduced coupling plant at 230 km/h: the paper's findings (§5.1, §5.3).
+
+The references are the paper's qualitative results, not saps's own output:
+Q1/Q2 lower N_MVz; q and ttheta lower the 8-16 Hz band; cz and tz help at
+1-8 Hz but not at 8-16 Hz; a controller designed on the classic model makes
+the 11.8 Hz resonance worse (Fig. 16).  Short runs (20 s) keep this fast.
+"""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from saps.control import PAPER_PRESETS, design_lqg, resolve_controller
+from saps.params import load_vehicle
+from saps.simulate import RunSettings, damper_statistics, evaluate, simulate
+
+
+@pytest.fixture(scope="module")
+def p():
+    return load_vehicle()
+
+
+@pytest.fixture(scope="module")
+def runs(p):
+    s = RunSettings(model="coupling", speed=230 / 3.6, duration=20.0, seed=2)
+    out = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        out["passive"] = evaluate(simulate(p, s))
+        for name in ("cz", "q", "tz", "ttheta", "Q1", "Q2", "Q1-tuned", "Q2-tuned"):
+            d = design_lqg(p, resolve_controller(name), name=name)
+            r = simulate(p, s, design=d)
+            out[name] = {**evaluate(r), "dampers": damper_statistics(r, p)}
+        d = design_lqg(p, PAPER_PRESETS["Q1"], design_model="classic")
+        out["Q1-classic"] = evaluate(simulate(p, s, design=d))
+    return out
+
+
+def ratio(runs, name, pos="centre", band=None):
+    if band is None:
+        return runs[name]["nmvz"][pos] / runs["passive"]["nmvz"][pos]
+    return runs[name]["band_rms"][pos][band] / runs["passive"]["band_rms"][pos][band]
+
+
+def test_multi_mode_controllers_lower_nmvz(runs):
+    assert ratio(runs, "Q1") < 0.8 and ratio(runs, "Q2") < 0.8
+    assert ratio(runs, "Q1-tuned") < 0.5 and ratio(runs, "Q2-tuned") < 0.5
+    for name in ("Q1", "Q2", "Q1-tuned", "Q2-tuned"):
+        assert runs[name]["dampers"]["max_force_overall_n"] < 5000.0      # §5.1: below 5 kN
+
+
+def test_one_at_a_time_controllers_as_in_section_5_1(runs):
+    # bending and bogie-pitch control act on the 8-16 Hz band ...
+    assert ratio(runs, "q", band="8-16") < 0.6
+    assert ratio(runs, "ttheta", band="8-16") < 0.8
+    # ... car-body bounce and bogie bounce help at 1-8 Hz and raise 8-16 Hz
+    for name in ("cz", "tz"):
+        assert ratio(runs, name, band="1-8") < 0.9
+        assert ratio(runs, name, band="8-16") > 1.0
+
+
+def test_classic_design_fails_at_the_coupled_resonance(runs):
+    """Fig. 16 left: designed on the classic model, Q1 raises the 11.8 Hz vibration."""
+    assert ratio(runs, "Q1-classic", band="8-16") > 1.1
+    assert ratio(runs, "Q1", band="8-16") < 0.8
+
+
+def test_dampers_dissipate_energy(p):
+    """Applied semi-active forces remove energy from the plant on average: the
+    mean power F*v_P is negative (and the ideal demand of Eq. 2 always is)."""
+    s = RunSettings(model="coupling", speed=230 / 3.6, duration=10.0, seed=1)
+    r = simulate(p, s, design=design_lqg(p, PAPER_PRESETS["Q2"]))
+    F = np.array([r.channels[f"damper{d}_force"] for d in range(1, 9)])
+    Fd = np.array([r.channels[f"damper{d}_demand"] for d in range(1, 9)])
+    v = np.array([r.channels[f"damper{d}_velocity"] for d in range(1, 9)])
+    assert np.all(Fd * v <= 1e-12)
+    assert np.mean(F * v) < 0
