@@ -4,6 +4,7 @@
 Goal (issue 3): under 20 us per step.  Run:  .venv/bin/python benchmarks/controller_step.py
 """
 
+import os
 import time
 
 import numpy as np
@@ -36,6 +37,7 @@ def main(n=50_000, repeats=5):
                     u = dampers.wheelset_forces(f)
             best = min(best, (time.perf_counter() - t0) / n)
         results[label] = best
+    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores (measure on a quiet machine)")
     for label, dt in results.items():
         print(f"{label:>22}: {dt * 1e6:6.1f} us per step (best of {repeats} x {n} steps)")
     print(f"goal: < 20 us per step -> {'met' if results['controller + dampers'] < 20e-6 else 'NOT met'}")

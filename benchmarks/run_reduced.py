@@ -3,6 +3,7 @@
 Run:  .venv/bin/python benchmarks/run_reduced.py
 """
 
+import os
 import time
 import warnings
 
@@ -12,6 +13,7 @@ from saps.simulate import RunSettings, evaluate, simulate
 
 
 def main():
+    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     p = load_vehicle()
     s = RunSettings(model="coupling", speed=230 / 3.6, duration=60.0, seed=1)
     cases = [("passive", None), ("Q2 semi-active", design_lqg(p, PAPER_PRESETS["Q2"], name="Q2"))]

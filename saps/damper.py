@@ -59,8 +59,9 @@ def clipped_force(f_ref, v, d_min: float, d_max: float):
     f_ref = np.asarray(f_ref, float)
     v = np.asarray(v, float)
     av = np.abs(v)
-    mag = np.clip(np.abs(f_ref), d_min * av, d_max * av)
-    f = -np.sign(v) * mag
+    # np.minimum/maximum rather than np.clip: this runs every step in the hook
+    mag = np.minimum(np.maximum(np.abs(f_ref), d_min * av), d_max * av)
+    f = np.copysign(mag, -v)
     return np.where(f_ref * v > 0, -d_min * v, f)
 
 
@@ -106,6 +107,7 @@ class SemiActiveDampers:
         if self.n % self.per_wheelset:
             raise SapsInputError("number of dampers must be a multiple of dampers per wheelset",
                                  key="n", value=self.n)
+        self._starts = np.arange(0, self.n, self.per_wheelset)
         if self.time_constant > 0:
             self.alpha = float(np.exp(-self.step / self.time_constant))
             # mean of the lag response over one step, per unit of (x[k] - x_d)
@@ -128,12 +130,12 @@ class SemiActiveDampers:
 
     def share_reference(self, wheelset_ref):
         """Per-damper references: each wheelset's force shared equally."""
-        return np.repeat(np.asarray(wheelset_ref, float) / self.per_wheelset, self.per_wheelset)
+        return np.repeat(wheelset_ref, self.per_wheelset) * (1.0 / self.per_wheelset)
 
     def wheelset_forces(self, damper_forces=None):
         """Sum of the applied forces of each wheelset's dampers."""
         f = self.force if damper_forces is None else damper_forces
-        return f.reshape(-1, self.per_wheelset).sum(axis=1)
+        return np.add.reduceat(f, self._starts)
 
     def update(self, f_ref, v):
         """Advance one step h: Eq. 2 on the current speeds, then Eq. 3 (exact).
@@ -143,14 +145,14 @@ class SemiActiveDampers:
         is exact for a held demand).  ``self.force`` is the lag state at the
         end of the step.
         """
-        v = np.asarray(v, float)
         fd = clipped_force(f_ref, v, self.d_min, self.d_max)
         self.demand = fd
         a, m = self.alpha, self.mean_factor
         if self.lag == "force":
             held = fd + (self.force - fd) * m
-            self.force = a * self.force + (1 - a) * fd
+            self.force = fd + (self.force - fd) * a
             return held
+        v = np.asarray(v, float)
         av = np.abs(v)
         cd = np.clip(np.abs(fd) / np.maximum(av, 1e-12), self.d_min, self.d_max)
         cd = np.where(av > 1e-12, cd, self.coeff)
