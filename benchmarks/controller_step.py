@@ -1,5 +1,6 @@
 """Per-step cost of the controller (DiscreteLQG.step) plus the damper update
-(SemiActiveDampers.update) in Python, as Exudyn's pre-step hook will call them.
+(SemiActiveDampers.update) in Python: SAPSController.step, the call Exudyn's
+pre-step hook makes every control sample.
 
 Goal (issue 3): under 20 us per step.  Run:  .venv/bin/python benchmarks/controller_step.py
 """
@@ -10,7 +11,7 @@ import time
 import numpy as np
 
 from saps.control import PAPER_PRESETS, DiscreteLQG, design_lqg
-from saps.damper import SemiActiveDampers
+from saps.damper import SAPSController
 from saps.params import load_vehicle
 
 
@@ -18,23 +19,24 @@ def main(n=50_000, repeats=5):
     p = load_vehicle()
     design = design_lqg(p, PAPER_PRESETS["Q2"], name="Q2")
     ctrl = DiscreteLQG(design, 1e-3)
-    dampers = SemiActiveDampers.from_params(p, step=1e-3)
+    sapsc = SAPSController(design, p, 1e-3)
     rng = np.random.default_rng(0)
     ys = rng.standard_normal((n, 7)) * 0.1
     v = rng.standard_normal((n, 8)) * 0.02
     results = {}
+    u = np.zeros(4)
     for label, with_damper in (("controller only", False), ("controller + dampers", True)):
         best = np.inf
         for _ in range(repeats):
             ctrl.reset()
-            dampers.reset()
-            u = np.zeros(4)
+            sapsc.reset()
             t0 = time.perf_counter()
-            for k in range(n):
-                uref = ctrl.step(ys[k], u)
-                if with_damper:
-                    f = dampers.update(dampers.share_reference(uref), v[k])
-                    u = dampers.wheelset_forces(f)
+            if with_damper:
+                for k in range(n):
+                    sapsc.step(ys[k], v[k])
+            else:
+                for k in range(n):
+                    ctrl.step(ys[k], u)
             best = min(best, (time.perf_counter() - t0) / n)
         results[label] = best
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores (measure on a quiet machine)")

@@ -160,3 +160,65 @@ class SemiActiveDampers:
         self.coeff = a * self.coeff + (1 - a) * cd
         self.force = -self.coeff * v
         return -c_held * v
+
+
+class SAPSController:
+    """LQG controller plus semi-active dampers: the one object every plant calls.
+
+    At each control sample the plant hands over the 7 accelerations ``ys``
+    (which feel the force held since the last sample) and the elongation
+    speeds ``v`` of all dampers; :meth:`step` returns the damper forces to
+    hold until the next sample.  The reduced-model simulation and the
+    Exudyn pre-step hook both use it.
+
+    Parameters
+    ----------
+    design : saps.control.LQGDesign
+    params : VehicleParams
+    h : float
+        Control period [s].
+    actuator : {"semi-active", "active"}
+        ``"active"`` applies the reference forces directly (ideal actuator).
+    lag : {"force", "coefficient"}
+    time_constant : float, optional
+        Override of T_r (diagnostics).
+    """
+
+    def __init__(self, design, params, h: float, actuator: str = "semi-active",
+                 lag: str = "force", time_constant: float | None = None):
+        from .control import DiscreteLQG
+        if actuator not in ("semi-active", "active"):
+            raise SapsInputError("unknown damper model", key="--dampers", value=actuator,
+                                 allowed="semi-active, active")
+        self.lqg = DiscreteLQG(design, h)
+        sad = SemiActiveDampers.from_params(params, step=h, lag=lag)
+        if time_constant is not None:
+            sad = SemiActiveDampers(n=sad.n, d_min=sad.d_min, d_max=sad.d_max,
+                                    time_constant=time_constant, step=h, lag=lag,
+                                    per_wheelset=sad.per_wheelset)
+        self.dampers = sad
+        self.active = actuator == "active"
+        self.K = design.K
+        self.reset()
+
+    def reset(self):
+        self.lqg.reset()
+        self.dampers.reset()
+        self.u = np.zeros(4)            # applied wheelset forces, held since the last step
+        self.uref = np.zeros(4)
+        self.force = np.zeros(self.dampers.n)
+
+    def step(self, ys, v, x_true=None):
+        """One control sample; ``x_true`` replaces the estimate (diagnostic)."""
+        uref = self.lqg.step(ys, self.u)
+        if x_true is not None:
+            uref = -(self.K @ x_true)
+        d = self.dampers
+        if self.active:
+            f = d.share_reference(uref)
+            d.demand = f
+        else:
+            f = d.update(d.share_reference(uref), v)
+        self.uref, self.force = uref, f
+        self.u = d.wheelset_forces(f)
+        return f

@@ -146,12 +146,8 @@ def simulate(params: VehicleParams, settings: RunSettings, design=None,
     gives the reference forces, the dampers (Eq. 2-3, per damper, with their
     own elongation speeds) give the force held until k+1.
     """
-    from .control import DiscreteLQG
-    from .damper import SemiActiveDampers
+    from .damper import SAPSController
     settings = settings.check()
-    if dampers not in ("semi-active", "active"):
-        raise SapsInputError("unknown damper model", key="--dampers", value=dampers,
-                             allowed="semi-active, active")
     if estimator not in ("kalman", "true"):
         raise SapsInputError("unknown estimator", key="--estimator", value=estimator,
                              allowed="kalman, true")
@@ -174,14 +170,10 @@ def simulate(params: VehicleParams, settings: RunSettings, design=None,
             X[k] = x
             x = Phi @ x + Wterm[k]
     else:
-        ctrl = DiscreteLQG(design, h)
-        sad = SemiActiveDampers.from_params(params, step=h, lag=lag)
-        if time_constant is not None:
-            sad = SemiActiveDampers(n=sad.n, d_min=sad.d_min, d_max=sad.d_max,
-                                    time_constant=time_constant, step=h, lag=lag,
-                                    per_wheelset=sad.per_wheelset)
+        sapsc = SAPSController(design, params, h, actuator=dampers, lag=lag,
+                               time_constant=time_constant)
+        sad = sapsc.dampers
         true_state = estimator == "true"
-        Kgain = design.K
         Lw = params.bogie.half_wheelbase
         # elongation speed of wheelset j's dampers: bogie point minus axle
         V = np.zeros((4, n))
@@ -199,24 +191,15 @@ def simulate(params: VehicleParams, settings: RunSettings, design=None,
         F_a = np.empty((N, sad.n))
         Vp = np.empty((N, sad.n))
         Xh = np.empty((N, n))
-        u = np.zeros(4)
         for k in range(N):
             X[k] = x
-            ys = Cs @ x + Ds @ u + HsW[k]
+            ys = Cs @ x + Ds @ sapsc.u + HsW[k]
             if noise is not None:
                 ys = ys + noise[k]
-            uref = ctrl.step(ys, u)
-            if true_state:
-                uref = -(Kgain @ x)
             v = np.repeat(V @ x - dzw[:, k], k_rep)
-            if dampers == "active":
-                f = np.repeat(uref / k_rep, k_rep)
-                sad.demand = f
-            else:
-                f = sad.update(sad.share_reference(uref), v)
-            u = sad.wheelset_forces(f)
-            U_ref[k], F_d[k], F_a[k], Vp[k], Xh[k] = uref, sad.demand, f, v, ctrl.x
-            x = Phi @ x + Gu @ u + Wterm[k]
+            f = sapsc.step(ys, v, x_true=x if true_state else None)
+            U_ref[k], F_d[k], F_a[k], Vp[k], Xh[k] = sapsc.uref, sad.demand, f, v, sapsc.lqg.x
+            x = Phi @ x + Gu @ sapsc.u + Wterm[k]
             if not np.isfinite(x).all():
                 raise SimulationError("the closed-loop state became NaN or infinite",
                                       time=float(t[k]))
