@@ -66,11 +66,36 @@ def _emit_json(obj):
 
 
 # ----------------------------------------------------------------- commands
+def _mode_figures(args, modes, drawing_of):
+    """--plot DIR: a picture per mode in 0-20 Hz; --animate N: a GIF of mode N."""
+    from .plots import animate_mode, save_mode_pictures
+    if args.animate is not None and not args.plot:
+        raise SapsInputError("--animate needs --plot DIR (the folder for the GIF)",
+                             key="--animate", value=args.animate)
+    folder = Path(args.plot)
+    if folder.exists() and not folder.is_dir():
+        raise SapsInputError("plot path exists and is not a folder", key="--plot",
+                             value=str(folder), allowed="a folder (created if missing)")
+    shown = [m for m in modes if m.frequency_hz <= 20.0]
+    if args.animate is not None and not (1 <= args.animate <= len(modes)):
+        raise SapsInputError("no such mode", key="--animate", value=args.animate,
+                             allowed=f"1..{len(modes)} (the mode numbers of the listing)")
+    files = save_mode_pictures([drawing_of(m) for m in shown], folder, prefix=args.model)
+    if args.animate is not None:
+        files.append(animate_mode(drawing_of(modes[args.animate - 1]),
+                                  folder / f"{args.model}_mode{args.animate:02d}.gif"))
+    print(f"wrote {len(files)} file(s) to {folder}", file=sys.stderr)
+
+
 def cmd_modes(args):
     from .modal import reduced_modes
     from .reduced import build_reduced
     p = _vehicle(args)
-    modes = reduced_modes(build_reduced(p, args.model), damped=not args.undamped)
+    model = build_reduced(p, args.model)
+    modes = reduced_modes(model, damped=not args.undamped)
+    if args.plot or args.animate is not None:
+        from .plots import reduced_mode_drawing
+        _mode_figures(args, modes, lambda m: reduced_mode_drawing(model, m))
     if args.json:
         _emit_json({"model": args.model, "damped": not args.undamped, "vehicle": p.source,
                     "modes": [m.to_json() for m in modes]})
@@ -78,14 +103,14 @@ def cmd_modes(args):
     groups = list(modes[0].participation) if modes else []
     short = {"carbody_bounce": "cb bounce", "carbody_pitch": "cb pitch",
              "carbody_bending": "cb bending", "bogie_bounce": "bg bounce", "bogie_pitch": "bg pitch"}
-    head = (f"{'f [Hz]':>8} {'zeta':>6}  " + " ".join(f"{short.get(g, g)[:10]:>10}" for g in groups)
+    head = (f"{'#':>3} {'f [Hz]':>8} {'zeta':>6}  " + " ".join(f"{short.get(g, g)[:10]:>10}" for g in groups)
             + "  label")
     print(f"{args.model} model, {p.source}" + (" (undamped)" if args.undamped else ""))
     print("participation = share of modal kinetic energy (cb = car-body, bg = bogies)")
     print(head)
-    for m in modes:
+    for k, m in enumerate(modes, start=1):
         parts = " ".join(f"{100 * m.participation[g]:9.0f}%" for g in groups)
-        print(f"{m.frequency_hz:8.2f} {m.damping_ratio:6.3f}  {parts}  {m.label}")
+        print(f"{k:3d} {m.frequency_hz:8.2f} {m.damping_ratio:6.3f}  {parts}  {m.label}")
     return 0
 
 
@@ -346,6 +371,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--model", choices=("classic", "coupling"), default="coupling")
     sp.add_argument("--undamped", action="store_true", help="undamped modes (K, M only)")
     sp.add_argument("--json", action="store_true", help="print one JSON object")
+    sp.add_argument("--plot", metavar="DIR", help="write a picture of each mode in 0-20 Hz")
+    sp.add_argument("--animate", type=int, metavar="N",
+                    help="also write a GIF of mode N (numbered as listed, from 1)")
 
     def add_controller(sp):
         sp.add_argument("--controller", default="passive", metavar="NAME",

@@ -150,3 +150,19 @@ def test_track_and_comfort_round_trip(capsys, tmp_path):
     r = json.loads(out)["columns"]["floor"]
     assert r["nmvz"] == pytest.approx(6 * 0.1 / np.sqrt(2) * 1.056, rel=0.01)
     assert r["band_rms"]["1-8"] < 1e-3 and r["band_rms"]["8-16"] == pytest.approx(0.1 / np.sqrt(2), rel=0.01)
+
+
+def test_mode_pictures_and_animation(capsys, tmp_path):
+    code, out, err = run(capsys, "modes", "--model", "coupling", "--plot", str(tmp_path / "m"),
+                         "--animate", "7")
+    assert code == 0
+    pngs = sorted((tmp_path / "m").glob("*.png"))
+    assert len(pngs) == 7                                   # all coupling modes are below 20 Hz
+    gif = tmp_path / "m" / "coupling_mode07.gif"
+    from PIL import Image
+    with Image.open(gif) as im:
+        assert im.n_frames > 10                            # a real animation
+    code, _, err = run(capsys, "modes", "--animate", "3")
+    assert code == 2 and "--plot" in err
+    code, _, err = run(capsys, "modes", "--plot", str(tmp_path / "m"), "--animate", "99")
+    assert code == 2 and "1..7" in err

@@ -1,0 +1,167 @@
+"""Figures: mode shapes (pictures and animations), PSDs, N_MVz over speed.
+
+Headless (matplotlib's Agg backend).  Library functions return matplotlib
+figures or write only the file they are asked to write.
+
+Mode shapes are drawn from a :class:`ModeDrawing`: a side view (x forward,
+z up) made of named polylines, each with a complex displacement per point,
+so the reduced models and the detailed Exudyn model share one renderer.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .reduced import ReducedModel, beam_mode  # noqa: E402
+
+
+@dataclass
+class ModeDrawing:
+    """Side view of a mode: ``lines[name] = (points (n,2) [x, z], disp (n,2) complex)``."""
+
+    title: str
+    lines: dict
+    styles: dict
+
+    def frame(self, phase: float, scale: float):
+        """Deformed polylines at ``Re(disp * exp(i phase)) * scale``."""
+        rot = np.exp(1j * phase)
+        return {k: p + scale * np.real(d * rot) for k, (p, d) in self.lines.items()}
+
+    def auto_scale(self, fraction: float = 0.03) -> float:
+        """Scale so the largest displacement is ``fraction`` of the drawing length."""
+        pts = np.vstack([p for p, _ in self.lines.values()])
+        span = np.ptp(pts[:, 0]) or 1.0
+        dmax = max(np.abs(d).max() for _, d in self.lines.values()) or 1.0
+        return fraction * span / dmax
+
+
+def reduced_mode_drawing(model: ReducedModel, mode, n: int = 101) -> ModeDrawing:
+    """Side view of a reduced-model mode: the car-body beam line (rigid
+    motion plus Y(x) q), the two bogie frames and the wheelsets (fixed)."""
+    p = model.params
+    c = p.carbody
+    Lc, Lt, Lw = c.length, c.half_pivot_distance, p.bogie.half_wheelbase
+    phi = dict(zip(model.coords, mode.shape))
+    X = np.linspace(Lc / 2, -Lc / 2, n)
+    Y, _ = beam_mode(Lc / 2 - X, Lc)
+    h_cb = c.neutral_axis_height
+    body = np.column_stack([X, np.full(n, h_cb)])
+    dz = phi["Zc"] + X * phi["thc"] + Y * phi["q"]
+    body_d = np.column_stack([np.zeros(n, complex), dz])
+    lines = {"car-body": (body, body_d)}
+    hb = p.bogie.cg_height
+    for i, (sgn, zt, th) in enumerate([(1, "Zt1", "tht1"), (-1, "Zt2", "tht2")]):
+        xb = np.array([sgn * Lt + Lw, sgn * Lt - Lw])
+        pts = np.column_stack([xb, np.full(2, hb)])
+        d = np.column_stack([np.zeros(2, complex), phi[zt] + (xb - sgn * Lt) * phi[th]])
+        lines[f"bogie {i + 1}"] = (pts, d)
+    wz = p.wheelset.wheel_radius
+    axles = np.column_stack([model.axle_positions, np.full(4, wz)])
+    lines["wheelsets"] = (axles, np.zeros((4, 2), complex))
+    styles = {"car-body": dict(color="C0", lw=3), "bogie 1": dict(color="C1", lw=4),
+              "bogie 2": dict(color="C1", lw=4), "wheelsets": dict(color="k", ls="none", marker="o",
+                                                                 ms=8)}
+    title = f"{mode.frequency_hz:.2f} Hz, zeta {mode.damping_ratio:.3f}: {mode.label}"
+    return ModeDrawing(title=title, lines=lines, styles=styles)
+
+
+def draw_mode(drawing: ModeDrawing, ax=None, phase: float = 0.0, scale: float | None = None):
+    """Undeformed (grey) and deformed shape on one axis."""
+    fig = None
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(10, 3.2))
+    scale = drawing.auto_scale() if scale is None else scale
+    for name, (pts, _) in drawing.lines.items():
+        st = {k: v for k, v in drawing.styles.get(name, {}).items() if k != "color"}
+        ax.plot(pts[:, 0], pts[:, 1], color="0.8", **st)
+    for name, pts in drawing.frame(phase, scale).items():
+        ax.plot(pts[:, 0], pts[:, 1], label=name, **drawing.styles.get(name, {}))
+    ax.set_xlabel("x [m] (forward)")
+    ax.set_ylabel("z [m]")
+    ax.set_title(drawing.title, fontsize=10)
+    ax.invert_xaxis()                       # front to the left, as in the paper's figures
+    ax.set_aspect("auto")
+    ax.grid(alpha=0.3)
+    return fig or ax.figure
+
+
+def save_mode_pictures(drawings, folder: str | Path, prefix: str = "mode") -> list[Path]:
+    """One PNG per mode (``folder/prefix_NN_<f>Hz.png``)."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    out = []
+    for k, d in enumerate(drawings, start=1):
+        fig = draw_mode(d)
+        f = folder / f"{prefix}_{k:02d}_{d.title.split(' Hz')[0].replace('.', 'p')}Hz.png"
+        fig.savefig(f, dpi=110, bbox_inches="tight")
+        plt.close(fig)
+        out.append(f)
+    return out
+
+
+def animate_mode(drawing: ModeDrawing, path: str | Path, frames: int = 36, fps: int = 18) -> Path:
+    """A GIF of one period of the mode (Pillow writer, headless)."""
+    from matplotlib.animation import FuncAnimation, PillowWriter
+    fig, ax = plt.subplots(figsize=(10, 3.2))
+    scale = drawing.auto_scale()
+    all_pts = np.vstack([p for p, _ in drawing.lines.values()])
+    amp = scale * max(np.abs(d).max() for _, d in drawing.lines.values())
+    xlim = (all_pts[:, 0].max() + 1, all_pts[:, 0].min() - 1)
+    ylim = (all_pts[:, 1].min() - 1.5 * amp - 0.2, all_pts[:, 1].max() + 1.5 * amp + 0.2)
+
+    def update(k):
+        ax.clear()
+        draw_mode(drawing, ax=ax, phase=2 * np.pi * k / frames, scale=scale)
+        ax.set_xlim(*xlim)
+        ax.set_ylim(*ylim)
+        return []
+
+    anim = FuncAnimation(fig, update, frames=frames, blit=False)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    anim.save(path, writer=PillowWriter(fps=fps))
+    plt.close(fig)
+    return path
+
+
+def plot_psds(curves, title: str = "", ax=None, fmax: float = 20.0, ylabel=None):
+    """Log-scale PSD curves ``[(label, f, S, style-dict), ...]``."""
+    fig = None
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(6, 4))
+    for label, f, S, *style in curves:
+        keep = (f > 0) & (f <= fmax)
+        ax.semilogy(f[keep], S[keep], label=label, **(style[0] if style else {}))
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel(ylabel or "PSD of acceleration [(m/s²)²/Hz]")
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    return fig or ax.figure
+
+
+def plot_over_speed(speeds, series: dict, title: str = "", ylabel: str = "", ax=None,
+                    spread: dict | None = None):
+    """Curves over speed [km/h]; ``spread[label] = (low, high)`` draws a band."""
+    fig = None
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(6, 4))
+    for label, y in series.items():
+        line, = ax.plot(speeds, y, marker="o", ms=3, label=label)
+        if spread and label in spread:
+            lo, hi = spread[label]
+            ax.fill_between(speeds, lo, hi, color=line.get_color(), alpha=0.15)
+    ax.set_xlabel("speed [km/h]")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return fig or ax.figure
