@@ -1,0 +1,170 @@
+"""Self-contained HTML reports: figures, tables, paper-vs-saps comparisons.
+
+The report embeds every figure as a base64 PNG, so the one HTML file can be
+mailed or archived.  Comparisons carry a stated tolerance and are marked
+*within* or *outside* it.  :func:`vehicle_assumptions` lists every value of
+a vehicle file that is not from the paper, with the reason written beside it.
+"""
+
+from __future__ import annotations
+
+import base64
+import datetime as _dt
+import html
+import io
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+from . import __version__
+from .io import atomic_write_text
+
+_CSS = """
+body{font-family:system-ui,Segoe UI,Helvetica,Arial,sans-serif;max-width:1100px;margin:2em auto;
+padding:0 1em;color:#222;line-height:1.45}
+h1{font-size:1.6em}h2{font-size:1.25em;border-bottom:1px solid #ccc;padding-bottom:.2em;margin-top:2em}
+table{border-collapse:collapse;margin:.8em 0;font-size:.9em}
+th,td{border:1px solid #ccc;padding:.25em .6em;text-align:right}
+th{background:#f3f3f3}td.l,th.l{text-align:left}
+tr.ok td.mark{color:#1a7f37;font-weight:600}tr.out td.mark{color:#b42318;font-weight:600}
+figure{margin:1.2em 0}figure img{max-width:100%;border:1px solid #eee}
+figcaption{font-size:.9em;color:#555}.meta{color:#666;font-size:.85em}
+"""
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """One published number beside saps's, with a tolerance.
+
+    ``tolerance`` is absolute in the unit of the quantity when
+    ``relative=False``, else a fraction of the paper value.
+    """
+
+    quantity: str
+    paper: float
+    saps: float | None
+    unit: str = ""
+    tolerance: float = 0.0
+    relative: bool = False
+    note: str = ""
+
+    @property
+    def within(self) -> bool | None:
+        if self.saps is None:
+            return None
+        tol = self.tolerance * abs(self.paper) if self.relative else self.tolerance
+        return abs(self.saps - self.paper) <= tol
+
+    def tolerance_text(self) -> str:
+        return f"±{100 * self.tolerance:g} %" if self.relative else f"±{self.tolerance:g} {self.unit}".strip()
+
+
+class HtmlReport:
+    """Build a report section by section, then :meth:`write` it atomically."""
+
+    def __init__(self, title: str, subtitle: str = ""):
+        self.title, self.subtitle = title, subtitle
+        self.parts: list[str] = []
+        self.n_figures = self.n_tables = 0
+
+    def section(self, title: str, text: str = ""):
+        self.parts.append(f"<h2>{html.escape(title)}</h2>")
+        if text:
+            self.paragraph(text)
+
+    def paragraph(self, text: str):
+        self.parts.append(f"<p>{html.escape(text)}</p>")
+
+    def bullets(self, items):
+        self.parts.append("<ul>" + "".join(f"<li>{html.escape(str(i))}</li>" for i in items) + "</ul>")
+
+    def figure(self, fig, caption: str, dpi: int = 110):
+        """Embed a matplotlib figure as PNG (the figure is closed)."""
+        import matplotlib.pyplot as plt
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+        plt.close(fig)
+        data = base64.b64encode(buf.getvalue()).decode("ascii")
+        self.n_figures += 1
+        self.parts.append(f'<figure id="fig{self.n_figures}"><img alt="{html.escape(caption)}" '
+                          f'src="data:image/png;base64,{data}"><figcaption>Figure {self.n_figures}. '
+                          f"{html.escape(caption)}</figcaption></figure>")
+
+    def table(self, header, rows, caption: str = "", left_columns: int = 1):
+        self.n_tables += 1
+        cls = lambda k: ' class="l"' if k < left_columns else ""  # noqa: E731
+        head = "".join(f"<th{cls(k)}>{html.escape(str(h))}</th>" for k, h in enumerate(header))
+        body = "".join("<tr>" + "".join(f"<td{cls(k)}>{html.escape(_fmt(v))}</td>"
+                                        for k, v in enumerate(r)) + "</tr>" for r in rows)
+        cap = f"<caption>Table {self.n_tables}. {html.escape(caption)}</caption>" if caption else ""
+        self.parts.append(f"<table>{cap}<tr>{head}</tr>{body}</table>")
+
+    def comparisons(self, items, caption: str = "saps beside the paper"):
+        self.n_tables += 1
+        rows = []
+        for c in items:
+            mark = {True: "within", False: "outside", None: "not computed"}[c.within]
+            css = {True: "ok", False: "out", None: ""}[c.within]
+            rows.append(f'<tr class="{css}"><td class="l">{html.escape(c.quantity)}</td>'
+                        f"<td>{_fmt(c.paper)} {html.escape(c.unit)}</td>"
+                        f"<td>{_fmt(c.saps)} {html.escape(c.unit) if c.saps is not None else ''}</td>"
+                        f"<td>{html.escape(c.tolerance_text())}</td><td class=\"mark\">{mark}</td>"
+                        f'<td class="l">{html.escape(c.note)}</td></tr>')
+        n_in = sum(1 for c in items if c.within)
+        self.parts.append(
+            f"<table><caption>Table {self.n_tables}. {html.escape(caption)} ({n_in} of "
+            f"{len(items)} within tolerance)</caption><tr><th class=\"l\">quantity</th><th>paper</th>"
+            f"<th>saps</th><th>tolerance</th><th>verdict</th><th class=\"l\">note</th></tr>"
+            + "".join(rows) + "</table>")
+
+    def render(self) -> str:
+        stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+        return ("<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\">"
+                f"<title>{html.escape(self.title)}</title><style>{_CSS}</style></head><body>"
+                f"<h1>{html.escape(self.title)}</h1><p class=\"meta\">{html.escape(self.subtitle)} "
+                f"— generated by saps {__version__} on {stamp}</p>" + "\n".join(self.parts)
+                + "</body></html>\n")
+
+    def write(self, path: str | Path) -> Path:
+        return atomic_write_text(path, self.render())
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return "–"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+_LINE = re.compile(r"^\s*(?P<key>[A-Za-z_][\w]*)\s*=\s*(?P<value>[^#]+?)\s*#\s*(?P<comment>.*)$")
+_SECTION = re.compile(r"^\s*\[(?P<name>[^\]]+)\]")
+_STATUS = re.compile(r"\[(?P<status>[^\]]+)\]")
+
+
+def vehicle_assumptions(path: str | Path) -> list[dict]:
+    """Every value of a vehicle file with its status and reason, from the
+    comments beside it (``# [A] reason``); continuation comment lines are
+    appended to the reason.  Status S is from the paper; anything else is an
+    assumption or an external source."""
+    rows, section, last = [], "", None
+    for line in Path(path).read_text().splitlines():
+        m = _SECTION.match(line)
+        if m:
+            section = m.group("name").strip()
+            last = None
+            continue
+        m = _LINE.match(line)
+        if m:
+            comment = m.group("comment").strip()
+            st = _STATUS.search(comment)
+            status = st.group("status") if st else ""
+            reason = _STATUS.sub("", comment, count=1).strip(" -:;")
+            last = {"key": f"{section}.{m.group('key')}", "value": m.group("value").strip(),
+                    "status": status, "reason": reason}
+            rows.append(last)
+        elif last is not None and line.strip().startswith("#") and not line.startswith("#"):
+            last["reason"] += " " + line.strip().lstrip("#").strip()
+        else:
+            last = None
+    return rows
