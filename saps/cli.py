@@ -55,6 +55,11 @@ def _parse_range(text: str, key: str):
     return vals
 
 
+def _check_speed_kmh(v, key):
+    if not (1 <= v <= 400):
+        raise SapsInputError("speed out of range", key=key, value=v, allowed="1..400 km/h")
+
+
 def _vehicle(args):
     from .params import load_vehicle
     return load_vehicle(args.vehicle)
@@ -91,18 +96,35 @@ def cmd_modes(args):
     from .modal import reduced_modes
     from .reduced import build_reduced
     p = _vehicle(args)
-    model = build_reduced(p, args.model)
-    modes = reduced_modes(model, damped=not args.undamped)
-    if args.plot or args.animate is not None:
+    if args.model == "detailed":
+        from .detailed.linear import detailed_modes
+        from .detailed.vehicle import build_detailed
+        _check_speed_kmh(args.speed, "--speed")
+        model = build_detailed(p, speed=args.speed / 3.6)
+        modes = detailed_modes(model, damped=not args.undamped, fmax=args.fmax)
+        modes = [m for m in modes if m.damping_ratio < 1.0]          # oscillatory modes
+        drawing_of = None
+        if args.plot or args.animate is not None:
+            from .plots import detailed_mode_drawing
+            drawing_of = lambda m: detailed_mode_drawing(model, m)  # noqa: E731
+    else:
+        model = build_reduced(p, args.model)
+        modes = reduced_modes(model, damped=not args.undamped)
         from .plots import reduced_mode_drawing
-        _mode_figures(args, modes, lambda m: reduced_mode_drawing(model, m))
+        drawing_of = lambda m: reduced_mode_drawing(model, m)  # noqa: E731
+    if args.plot or args.animate is not None:
+        _mode_figures(args, modes, drawing_of)
     if args.json:
         _emit_json({"model": args.model, "damped": not args.undamped, "vehicle": p.source,
                     "modes": [m.to_json() for m in modes]})
         return 0
     groups = list(modes[0].participation) if modes else []
+    if args.model == "detailed":
+        groups = [g for g in groups if g != "yaw_damper_internal"]
     short = {"carbody_bounce": "cb bounce", "carbody_pitch": "cb pitch",
-             "carbody_bending": "cb bending", "bogie_bounce": "bg bounce", "bogie_pitch": "bg pitch"}
+             "carbody_bending": "cb bending", "bogie_bounce": "bg bounce", "bogie_pitch": "bg pitch",
+             "carbody_rigid": "cb rigid", "bogie_longitudinal": "bg long.", "bogie_lateral": "bg lat.",
+             "wheelset": "wheelset", "converter": "converter"}
     head = (f"{'#':>3} {'f [Hz]':>8} {'zeta':>6}  " + " ".join(f"{short.get(g, g)[:10]:>10}" for g in groups)
             + "  label")
     print(f"{args.model} model, {p.source}" + (" (undamped)" if args.undamped else ""))
@@ -145,8 +167,16 @@ def cmd_run(args):
                            seed=args.seed, track=args.track, dt=1.0 / args.rate,
                            controller="custom" if args.weights else args.controller).check()
     design = _design_from_args(args, p)
-    result = simulate(p, settings, design=design, dampers=args.dampers,
-                      sensor_noise=args.sensor_noise, lag=args.lag, estimator=args.estimator)
+    if args.model == "detailed":
+        from .detailed.closed_loop import simulate_detailed_case
+        if args.estimator != "kalman":
+            raise SapsInputError("the detailed plant has no true reduced state", key="--estimator",
+                                 value=args.estimator, allowed="kalman")
+        result = simulate_detailed_case(p, settings, design=design, dampers=args.dampers,
+                                        sensor_noise=args.sensor_noise, lag=args.lag)
+    else:
+        result = simulate(p, settings, design=design, dampers=args.dampers,
+                          sensor_noise=args.sensor_noise, lag=args.lag, estimator=args.estimator)
     summary = run_summary(result, evaluate(result), p)
     if design is not None:
         summary["design_model"] = args.design_model
@@ -280,6 +310,80 @@ def _unit(name: str) -> str:
     return "rad" if "th" in name else "m"
 
 
+def cmd_calibrate(args):
+    from .detailed.calibration import calibrate_beam, write_calibrated_vehicle
+    p = _vehicle(args)
+    if args.write and Path(args.write).resolve() == Path(p.source).resolve():
+        raise SapsInputError("refusing to overwrite the input vehicle file", key="--write",
+                             value=args.write, allowed="a new file name")
+    r = calibrate_beam(p, fe_damping=args.fe_damping, duration=args.duration, seed=args.seed)
+    if args.write:
+        write_calibrated_vehicle(Path(p.source), Path(args.write), r)
+    if args.plot:
+        from .plots import plot_calibration
+        folder = Path(args.plot)
+        folder.mkdir(parents=True, exist_ok=True)
+        fig = plot_calibration(r)
+        fig.savefig(folder / "calibration_fig7.png", dpi=110, bbox_inches="tight")
+    if args.json:
+        _emit_json({**r.to_json(), "vehicle": p.source, "written_to": args.write})
+        return 0
+    print(f"beam calibration against the FE car-body (rigid motion constrained, converter rigid, "
+          f"FE modal damping {args.fe_damping:g}, {args.duration:g} s):")
+    print(f"  xi_1 = {r.xi1:.4f}   (vehicle file {p.carbody.bending_damping_ratio:g})")
+    print(f"  H_cb = {r.hcb:.3f} m (vehicle file {p.carbody.neutral_axis_height:g} m)")
+    print(f"  {'channel':>12} {'NRMSE':>7} {'RMS ratio':>10} {'PSD log err':>12}")
+    for k, f in r.fit.items():
+        print(f"  {k:>12} {f['nrmse']:7.3f} {f['rms_ratio']:10.3f} {f['psd_log_error']:12.3f}")
+    if args.write:
+        print(f"calibrated vehicle written to {args.write}")
+    return 0
+
+
+def cmd_sweep(args):
+    import shlex
+    from .sweep import expand_cases, format_summary, run_sweep
+    if not args.out:
+        raise SapsInputError("a result folder is required", key="--out", allowed="a folder")
+    models = [m for m in args.model.split(",") if m]
+    speeds = _parse_range(args.speeds, "--speeds")
+    seeds = _parse_range(args.seeds, "--seeds")
+    if np.any(seeds != np.round(seeds)) or np.any(seeds < 0):
+        raise SapsInputError("seeds must be non-negative integers", key="--seeds",
+                             value=args.seeds, allowed="e.g. 1,2,3 or 1:5:1")
+    if not (200 <= args.rate <= 1e5):
+        raise SapsInputError("rate out of range", key="--rate", value=args.rate,
+                             allowed="200..100000 Hz")
+    if args.jobs is not None and args.jobs < 1:
+        raise SapsInputError("need at least one job", key="--jobs", value=args.jobs,
+                             allowed=">= 1")
+    cases = expand_cases(models, speeds, [c for c in args.controllers.split(",") if c],
+                         design_models=[d for d in args.design_model.split(",") if d],
+                         seeds=[int(s) for s in seeds], duration=args.duration,
+                         track=args.track, dt=1.0 / args.rate, dampers=args.dampers,
+                         lag=args.lag, sensor_noise=args.sensor_noise,
+                         design_speed_kmh=args.design_speed, sensor_sigma=args.sensor_sigma)
+    s = run_sweep(cases, args.out, vehicle=args.vehicle, jobs=args.jobs,
+                  scheduler=args.scheduler, progress=not args.no_progress,
+                  retry_failed=args.retry_failed,
+                  description={"command": shlex.join(["saps", *sys.argv[1:]])})
+    if args.json:
+        _emit_json(s.to_json())
+    else:
+        print(format_summary(s))
+    return 130 if s.interrupted else (EXIT_SIMULATION if s.failed else 0)
+
+
+def cmd_results(args):
+    from .store import ResultStore, format_report
+    rep = ResultStore(args.dir, create=False).report()
+    if args.json:
+        _emit_json(rep)
+    else:
+        print(format_report(rep))
+    return 0
+
+
 def cmd_track(args):
     from . import track
     p = _vehicle(args)
@@ -368,7 +472,11 @@ def build_parser() -> argparse.ArgumentParser:
         return sp
 
     sp = add("modes", "modal analysis: frequencies, damping ratios, participation", cmd_modes)
-    sp.add_argument("--model", choices=("classic", "coupling"), default="coupling")
+    sp.add_argument("--model", choices=("classic", "coupling", "detailed"), default="coupling")
+    sp.add_argument("--speed", type=float, default=230.0, metavar="KMH",
+                    help="detailed model: speed for the creep forces (default 230)")
+    sp.add_argument("--fmax", type=float, default=20.0, metavar="HZ",
+                    help="detailed model: highest frequency listed (default 20)")
     sp.add_argument("--undamped", action="store_true", help="undamped modes (K, M only)")
     sp.add_argument("--json", action="store_true", help="print one JSON object")
     sp.add_argument("--plot", metavar="DIR", help="write a picture of each mode in 0-20 Hz")
@@ -389,7 +497,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="controller (and sampling) rate, default 1000 Hz")
 
     sp = add("run", "time simulation of one case on a synthesized track", cmd_run)
-    sp.add_argument("--model", choices=("classic", "coupling"), default="coupling")
+    sp.add_argument("--model", choices=("classic", "coupling", "detailed"), default="coupling")
     add_controller(sp)
     sp.add_argument("--dampers", choices=("semi-active", "active"), default="semi-active",
                     help="semi-active (Eq. 2-3) or an ideal actuator (reference only)")
@@ -435,6 +543,43 @@ def build_parser() -> argparse.ArgumentParser:
     sp = add("comfort", "ride comfort (EN 12299 N_MVz, Sperling Wz, band RMS) of a CSV", cmd_comfort)
     sp.add_argument("file", metavar="FILE.csv", help="time column [s] + acceleration columns [m/s^2]")
     sp.add_argument("--bands", default="1-8,8-16", metavar="LO-HI,...")
+    sp.add_argument("--json", action="store_true")
+
+    sp = add("sweep", "run many cases (speed x controller x model x seed) into a result store",
+             cmd_sweep)
+    sp.add_argument("--model", default="coupling", metavar="M[,M]",
+                    help="classic, coupling, detailed (comma list)")
+    sp.add_argument("--speeds", default="150:350:10", metavar="A:B:STEP", help="km/h")
+    sp.add_argument("--controllers", default="passive,Q1,Q2", metavar="C,C,...")
+    sp.add_argument("--design-model", default="coupling", metavar="D[,D]")
+    sp.add_argument("--seeds", default="1", metavar="N,N,...")
+    sp.add_argument("--duration", type=float, default=60.0, metavar="S")
+    sp.add_argument("--track", default=DEFAULT_TRACK, metavar="SPEC")
+    sp.add_argument("--rate", type=float, default=1000.0, metavar="HZ")
+    sp.add_argument("--dampers", choices=("semi-active", "active"), default="semi-active")
+    sp.add_argument("--lag", choices=("force", "coefficient"), default="force")
+    sp.add_argument("--sensor-noise", type=float, default=0.0, metavar="M/S2")
+    sp.add_argument("--design-speed", type=float, default=230.0, metavar="KMH")
+    sp.add_argument("--sensor-sigma", type=float, default=0.02, metavar="M/S2")
+    sp.add_argument("--out", metavar="DIR", required=True, help="the result store folder")
+    sp.add_argument("--jobs", type=int, default=None, metavar="N", help="default: all cores")
+    sp.add_argument("--scheduler", metavar="ADDRESS", help="a Dask distributed scheduler")
+    sp.add_argument("--retry-failed", action="store_true")
+    sp.add_argument("--no-progress", action="store_true")
+    sp.add_argument("--json", action="store_true")
+
+    sp = add("results", "list what a result store holds and what is missing", cmd_results)
+    sp.add_argument("dir", metavar="DIR")
+    sp.add_argument("--json", action="store_true")
+
+    sp = add("calibrate", "fit xi_1 and H_cb of the beam to the FE car-body (Sec. 3.2.2)",
+             cmd_calibrate)
+    sp.add_argument("--fe-damping", type=float, default=0.02, metavar="ZETA",
+                    help="modal damping of the FE modes (assumed; default 0.02)")
+    sp.add_argument("--duration", type=float, default=60.0, metavar="S")
+    sp.add_argument("--seed", type=int, default=1, metavar="N")
+    sp.add_argument("--write", metavar="FILE", help="write a vehicle file with the fitted values")
+    sp.add_argument("--plot", metavar="DIR", help="write the Fig. 7 comparison")
     sp.add_argument("--json", action="store_true")
 
     sp = add("scan", "steady-state response to a harmonic track over speed", cmd_scan)

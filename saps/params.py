@@ -27,6 +27,8 @@ from .errors import SapsInputError
 
 #: The default vehicle file shipped with saps.
 DEFAULT_VEHICLE = Path(__file__).resolve().parent.parent / "models" / "hs_trailer.toml"
+#: The reference parameter set of parameters.md §2, never tuned (tests use it).
+REFERENCE_VEHICLE = DEFAULT_VEHICLE.with_name("reference_trailer.toml")
 
 Pos = Annotated[float, Field(gt=0)]          # strictly positive
 NonNeg = Annotated[float, Field(ge=0)]

@@ -165,3 +165,79 @@ def plot_over_speed(speeds, series: dict, title: str = "", ylabel: str = "", ax=
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return fig or ax.figure
+
+
+def plot_calibration(result, window=(20.0, 22.0)):
+    """Fig. 7: FE car-body vs calibrated beam, (a) vertical acceleration at the
+    centre, (b) longitudinal acceleration at the front yaw-damper mount."""
+    fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
+    t = result.t
+    keep = (t >= window[0]) & (t <= window[1])
+    for ax, key, title in ((axes[0], "centre_z", "(a) car-body centre, vertical"),
+                           (axes[1], "yaw_front_x", "(b) yaw-damper mount, longitudinal")):
+        ax.plot(t[keep], result.fe[key][keep], label="FE car-body (modal synthesis)")
+        ax.plot(t[keep], result.beam[key][keep], "--", label=f"beam, xi1 = {result.xi1:.3f}, "
+                                                             f"Hcb = {result.hcb:.2f} m")
+        ax.set_ylabel("acceleration [m/s²]")
+        ax.set_title(title, fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[1].set_xlabel("time [s]")
+    return fig
+
+
+def detailed_mode_drawing(model, mode, n_max: int = 120) -> ModeDrawing:
+    """Side view of a mode of the detailed model (like the paper's Fig. 3): the
+    FE car-body's floor and roof lines at y = 0 (rigid frame motion plus the
+    flexible modes), the bogie frames, the wheelsets and the converter."""
+    p = model.params
+    cb = model.carbody
+    nodes = np.asarray(cb.nodes)
+    Phi = np.asarray(cb.modes)
+    phi = dict(zip(model.coords, mode.shape))
+    get = lambda name: phi.get(name, 0.0)  # noqa: E731
+
+    def rigid(prefix, pts, centre):
+        """Small rotation ry about +y (x forward, z up): d = (ry dz, -ry dx)."""
+        ry = get(f"{prefix}.ry")
+        dx, dz = pts[:, 0] - centre[0], pts[:, 1] - centre[1]
+        return np.column_stack([get(f"{prefix}.x") + ry * dz, get(f"{prefix}.z") - ry * dx])
+
+    lines = {}
+    mid = np.abs(nodes[:, 1]) < 0.3
+    zr = np.round(nodes[mid, 2], 2)
+    levels, counts = np.unique(zr, return_counts=True)
+    low = levels < 2.0
+    z_levels = {"car-body floor": levels[low][np.argmax(counts[low])] if low.any() else levels[0],
+                "car-body roof": levels.max()}
+    nq = Phi.shape[1]
+    q = np.array([get(f"carbody.q{k + 1}") for k in range(nq)])
+    for name, zl in z_levels.items():
+        sel = np.flatnonzero(mid & (np.abs(nodes[:, 2] - zl) < 0.006))
+        if sel.size < 2:
+            continue
+        sel = sel[np.argsort(nodes[sel, 0])]
+        xs = nodes[sel, 0]
+        keep = np.concatenate([[True], np.diff(xs) > 1e-3])
+        sel = sel[keep][:: max(1, int(np.ceil(keep.sum() / n_max)))]
+        pts = nodes[sel][:, [0, 2]]
+        flex = np.column_stack([Phi[3 * sel] @ q, Phi[3 * sel + 2] @ q])
+        lines[name] = (pts, rigid("carbody", pts, (0.0, 0.0)) + flex)
+    Lt, Lw, hb = p.carbody.half_pivot_distance, p.bogie.half_wheelbase, p.bogie.cg_height
+    for i, sgn in enumerate((1, -1), start=1):
+        pts = np.array([[sgn * Lt + Lw, hb], [sgn * Lt - Lw, hb]])
+        lines[f"bogie {i}"] = (pts, rigid(f"bogie{i}", pts, (sgn * Lt, hb)))
+    X = np.asarray(model.axle_positions)
+    r = p.wheelset.wheel_radius
+    lines["wheelsets"] = (np.column_stack([X, np.full(4, r)]),
+                          np.array([[get(f"wheelset{j + 1}.x"), get(f"wheelset{j + 1}.z")]
+                                    for j in range(4)]))
+    hc = p.converter.height
+    lines["converter"] = (np.array([[0.0, hc]]),
+                          np.array([[get("converter.x"), get("converter.z")]]))
+    styles = {"car-body floor": dict(color="C0", lw=2.5), "car-body roof": dict(color="C0", lw=1.5),
+              "bogie 1": dict(color="C1", lw=4), "bogie 2": dict(color="C1", lw=4),
+              "wheelsets": dict(color="k", ls="none", marker="o", ms=8),
+              "converter": dict(color="C2", ls="none", marker="s", ms=12)}
+    title = f"{mode.frequency_hz:.2f} Hz, zeta {mode.damping_ratio:.3f}: {mode.label}"
+    return ModeDrawing(title=title, lines=lines, styles=styles)

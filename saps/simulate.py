@@ -247,7 +247,7 @@ def damper_statistics(result: Result, params: VehicleParams) -> dict | None:
     """Peak force per damper, RMS of reference and applied forces, and the
     share of time the dampers sit at d_min or d_max."""
     ch = result.channels
-    if "damper1_force" not in ch:
+    if "damper1_demand" not in ch:          # passive: no semi-active dampers
         return None
     sa = params.semi_active_damper
     n = sum(1 for k in ch if k.endswith("_force") and k.startswith("damper"))

@@ -79,7 +79,9 @@ def test_argparse_errors_exit_2(capsys):
 
 
 def test_modes_json(capsys):
-    code, out, _ = run(capsys, "modes", "--model", "coupling", "--undamped", "--json")
+    from saps.params import REFERENCE_VEHICLE
+    code, out, _ = run(capsys, "modes", "--model", "coupling", "--undamped", "--json",
+                       "--vehicle", str(REFERENCE_VEHICLE))
     assert code == 0
     data = json.loads(out)
     assert data["model"] == "coupling"

@@ -31,14 +31,15 @@ def test_default_vehicle_is_reference_set():
 
 
 def test_reference_file_values_are_kept():
-    """models/hs_trailer.toml starts from shared/reference/hs_trailer.toml:
+    """models/reference_trailer.toml is shared/reference/hs_trailer.toml:
     every numeric value of the reference must be there unchanged."""
     import tomllib
     from pathlib import Path
     ref = Path(__file__).resolve().parents[2] / "shared" / "reference" / "hs_trailer.toml"
     if not ref.exists():
         pytest.skip("shared/reference not beside the checkout")
-    ours = tomllib.loads(BASE)
+    from saps.params import REFERENCE_VEHICLE
+    ours = tomllib.loads(REFERENCE_VEHICLE.read_text())
     for section, values in tomllib.loads(ref.read_text()).items():
         for key, value in values.items():
             assert ours[section][key] == value, f"{section}.{key}"

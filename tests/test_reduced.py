@@ -13,14 +13,14 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from saps.params import load_vehicle, with_changes
+from saps.params import REFERENCE_VEHICLE, load_vehicle, with_changes
 from saps.reduced import (MODELS, beam_mode, build_reduced, maxwell_equivalent,
                           track_response)
 
 
 @pytest.fixture(scope="module")
 def p():
-    return load_vehicle()
+    return load_vehicle(REFERENCE_VEHICLE)
 
 
 def eq8_accelerations(p, kind, semi_active, X, U, W):

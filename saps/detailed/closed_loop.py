@@ -1,0 +1,108 @@
+"""The detailed Exudyn vehicle as a plant: passive runs and the LQG + semi-active
+dampers in Exudyn's pre-step hook (paper §5, done in one process).
+
+The controller (:class:`saps.damper.SAPSController`, designed on a reduced
+model) is sampled at its own rate: the hook calls it when the solver time
+reaches the next sampling instant, with the 7 accelerometer signals of the
+flexible car-body and the bogie frames (:meth:`DetailedModel.measurements`)
+and the elongation speeds of the 8 dampers, and the damper forces it
+returns are held until the next instant (also across step-size cuts of the
+solver).  Results have the same channels as the reduced-model runs, so
+:func:`saps.simulate.evaluate`, :func:`~saps.simulate.run_summary` and
+:func:`~saps.simulate.damper_statistics` apply unchanged.
+"""
+
+from __future__ import annotations
+
+import time as _time
+
+import numpy as np
+
+from ..damper import SAPSController
+from ..errors import SapsInputError
+from ..params import VehicleParams
+from ..simulate import Result, RunSettings
+
+
+class SampledSAPSHook:
+    """``hook(t, model)`` for :func:`simulate_detailed`: LQG + dampers at rate 1/h."""
+
+    def __init__(self, controller: SAPSController, h: float, sensor_noise: float = 0.0,
+                 seed: int = 1):
+        self.c, self.h = controller, h
+        self.next_t = 0.0
+        self.noise = sensor_noise
+        self.rng = np.random.default_rng([seed, 7919])
+        self.log_t, self.log_uref, self.log_demand, self.log_xhat = [], [], [], []
+
+    def __call__(self, t, model):
+        if t + 1e-9 * self.h < self.next_t:
+            return                                   # hold between sampling instants
+        ys = np.asarray(model.measurements(), float)
+        if self.noise > 0:
+            ys = ys + self.noise * self.rng.standard_normal(ys.shape)
+        f = self.c.step(ys, np.asarray(model.damper_speeds(), float))
+        model.set_damper_forces(f)
+        self.log_t.append(t)
+        self.log_uref.append(self.c.uref.copy())
+        self.log_demand.append(self.c.dampers.demand.copy())
+        self.log_xhat.append(self.c.lqg.x.copy())
+        self.next_t += self.h * max(1, int(np.floor((t - self.next_t) / self.h + 1e-9)) + 1)
+
+    def held_on(self, t_grid, values):
+        """The sampled values held (zero-order) onto a time grid."""
+        ts = np.asarray(self.log_t)
+        idx = np.clip(np.searchsorted(ts, t_grid + 1e-12, side="right") - 1, 0, len(ts) - 1)
+        return np.asarray(values)[idx]
+
+
+def simulate_detailed_case(params: VehicleParams, settings: RunSettings, design=None, *,
+                           dampers: str = "semi-active", sensor_noise: float = 0.0,
+                           lag: str = "force", carbody=None, rate: float | None = None,
+                           settle: float = 1.0, **solver) -> Result:
+    """One run of the detailed model, passive (``design=None``) or with SAPS.
+
+    ``settings.dt`` is the solver step and the sampling of the results;
+    ``rate`` the controller rate (default ``1/settings.dt``); ``settle`` the
+    lead-in over which the track is faded in.
+    """
+    from .vehicle import build_detailed, detailed_track, simulate_detailed
+    settings = settings.check()
+    wall0 = _time.perf_counter()
+    h = 1.0 / rate if rate else settings.dt
+    if not (settings.dt <= h * (1 + 1e-9)):
+        raise SapsInputError("controller rate above the solver rate", key="--rate",
+                             value=1.0 / h, allowed=f"<= {1 / settings.dt:g} Hz (1/dt)")
+    model = build_detailed(params, carbody, speed=settings.speed, semi_active=design is not None)
+    profile = detailed_track(model, settings.track, settings.duration, seed=settings.seed,
+                             settle=settle)
+    hook = None
+    if design is not None:
+        ctrl = SAPSController(design, params, h, actuator=dampers, lag=lag)
+        hook = SampledSAPSHook(ctrl, h, sensor_noise=sensor_noise, seed=settings.seed)
+    res = simulate_detailed(model, settings.duration, dt=settings.dt, track_profile=profile,
+                            settle=settle, step_hook=hook, **solver)
+    if hook is not None and hook.log_t:
+        t_abs = res.t + settle
+        uref = hook.held_on(t_abs, hook.log_uref)
+        demand = hook.held_on(t_abs, hook.log_demand)
+        xhat = hook.held_on(t_abs, hook.log_xhat)
+        n_d = demand.shape[1]
+        F = np.array([res.channels[f"damper{d + 1}_force"] for d in range(n_d)]).T
+        uapp = F.reshape(len(res.t), 4, -1).sum(axis=2)
+        for j in range(4):
+            res.channels[f"u_ref{j + 1}"] = uref[:, j]
+            res.channels[f"u_applied{j + 1}"] = uapp[:, j]
+        for d in range(n_d):
+            res.channels[f"damper{d + 1}_demand"] = demand[:, d]
+        for i, name in enumerate(design.model.states):
+            res.channels[f"est_{name}"] = xhat[:, i]
+        res.meta["design"] = design.summary()
+        res.meta["controller_samples"] = len(hook.log_t)
+    res.settings = settings
+    res.meta.update({"wall_time_s": _time.perf_counter() - wall0, "vehicle": params.source,
+                     "vehicle_digest": params.digest, "plant": "detailed",
+                     "dampers": dampers if design is not None else "passive",
+                     "sensor_noise": sensor_noise, "lag": lag,
+                     "track_source": profile.source})
+    return res

@@ -1,0 +1,315 @@
+r"""Linear analysis of the detailed model about its static equilibrium.
+
+``M x'' + D x' + K x = 0`` over all ODE2 coordinates of the Exudyn model is
+obtained with Exudyn's ``ComputeLinearizedSystem`` (numerical Jacobians of
+every element, the FFRF car-body included) at the static equilibrium that
+:func:`saps.detailed.vehicle.build_detailed` stores as the initial state.
+The constraints (held coordinates, planar options, the 7-DOF surge
+conditions) are removed by projecting onto the null space of their
+Jacobian, ``x = T y``.  The Maxwell yaw dampers' internal points are ODE2
+coordinates of (negligible) mass, so their states are part of this
+problem; the complex eigenvalues of the first-order form
+
+.. math:: \dot z = \begin{bmatrix} 0 & I \\ -M_r^{-1}K_r & -M_r^{-1}D_r\end{bmatrix} z
+
+give the modes (the Maxwell relaxation states appear as real eigenvalues
+``-Kd/Cd`` and a very fast one ``-Cd/m``).
+
+Frequency, damping ratio and participation are defined as in
+:mod:`saps.modal` (``|lambda|/2pi``, ``-Re(lambda)/|lambda|``, share of the
+modal kinetic energy ``Re(conj(phi_i) (M phi)_i)`` per coordinate group,
+evaluated on the full coordinates ``phi = T phi_r``); the groups are those
+of :attr:`DetailedModel.groups`:
+
+``carbody_bending``
+    the flexible modal coordinates of the car-body (all FE modes);
+``carbody_rigid``
+    the car-body's rigid-body coordinates (bounce, pitch, surge, lateral,
+    roll, yaw);
+``bogie_bounce``, ``bogie_pitch``, ``bogie_longitudinal``, ``bogie_lateral``
+    z, ry, x and (y, roll, yaw) of the two bogie frames;
+``wheelset``, ``converter``, ``yaw_damper_internal``.
+
+:func:`harmonic_response` gives the steady-state floor accelerations on a
+harmonic track (e.g. the 5.45 m slab wavelength) from the same linear
+system: resonance speeds without a time run.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sl
+
+from ..errors import SapsInputError
+from ..modal import Mode
+
+#: readable names for the labels
+LABELS = {
+    "carbody_bending": "car-body bending",
+    "bogie_bounce": "bogie bounce",
+    "bogie_pitch": "bogie pitch",
+    "bogie_longitudinal": "bogie longitudinal",
+    "bogie_lateral": "bogie lateral/roll/yaw",
+    "wheelset": "wheelset",
+    "converter": "converter",
+    "yaw_damper_internal": "yaw-damper internal",
+}
+CARBODY_RIGID = {"z": "car-body bounce", "ry": "car-body pitch", "x": "car-body surge",
+                 "y": "car-body lateral", "rx": "car-body roll", "rz": "car-body yaw"}
+
+#: the paper's four coupled car-body bending modes of the FMBS (§3.1.1)
+PAPER_MODES = ((8.0, "car-body bending + bogie bounce"),
+               (8.8, "car-body bending + bogie pitch + longitudinal"),
+               (10.9, "car-body bending + bogie pitch"),
+               (11.8, "car-body bending + bogie pitch (opposite direction)"))
+
+
+@dataclass(frozen=True)
+class LinearSystem:
+    """Linearised detailed model: ``M x'' + D x' + K x = 0`` with ``x = T y``."""
+
+    M: np.ndarray
+    D: np.ndarray
+    K: np.ndarray
+    T: np.ndarray           # n x r null-space basis of the constraints
+    coords: tuple
+    groups: dict
+
+    @property
+    def reduced(self):
+        """(M_r, D_r, K_r) on the independent coordinates y."""
+        T = self.T
+        return T.T @ self.M @ T, T.T @ self.D @ T, T.T @ self.K @ T
+
+
+def linearize(model) -> LinearSystem:
+    """Linearise a :class:`~saps.detailed.vehicle.DetailedModel` about its
+    static equilibrium (the stored initial state)."""
+    import exudyn as exu
+    from .vehicle import _Console, _quiet_settings
+    mbs = model.mbs
+    ss = _quiet_settings(exu)
+    ss.linearSolver.solverType = exu.LinearSolverType.EXUdense
+    q_init = mbs.systemData.GetODE2Coordinates(configuration=exu.ConfigurationType.Initial)
+    mbs.systemData.SetODE2Coordinates(q_init, configuration=exu.ConfigurationType.Current)
+    with _Console(exu):
+        out = mbs.ComputeLinearizedSystem(ss, returnConstraintJacobian=True)
+    M, K, D = (np.asarray(a, float) for a in out[:3])
+    Cq = np.asarray(out[3], float) if len(out) > 3 and np.size(out[3]) else np.zeros((len(M), 0))
+    n = M.shape[0]
+    if Cq.size:
+        U, s, _ = sl.svd(Cq)
+        tol = 1e-10 * max(1.0, s.max() if s.size else 1.0)
+        r = int((s > tol).sum())
+        T = U[:, r:]
+    else:
+        T = np.eye(n)
+    return LinearSystem(M=M, D=D, K=K, T=T, coords=tuple(model.coords), groups=dict(model.groups))
+
+
+def _label(phi, share, coords, groups, mode_labels=None, threshold=0.15) -> str:
+    """'car-body bending + bogie pitch (opposite)': the groups above the
+    threshold, largest first, with the phase of the two bogies."""
+    ranked = sorted((g for g in groups if groups[g]), key=lambda g: -share[g])
+    idx = {c: i for i, c in enumerate(coords)}
+    parts = []
+    for g in ranked:
+        if share[g] < threshold and parts:
+            break
+        if g == "carbody_rigid":
+            e = {c.split(".")[1]: abs(phi[idx[c]]) ** 2 * (1.0 if c.split(".")[1] in ("x", "y", "z")
+                                                            else 1.0) for c in groups[g]}
+            # weigh rotations by a typical lever arm so that pitch/roll compare with bounce
+            for r, arm in (("rx", 1.5), ("ry", 7.0), ("rz", 7.0)):
+                if r in e:
+                    e[r] *= arm**2
+            text = CARBODY_RIGID[max(e, key=e.get)]
+        elif g == "carbody_bending":
+            qs = [c for c in groups[g]]
+            k = int(np.argmax([abs(phi[idx[c]]) for c in qs]))
+            text = "car-body bending"
+            if mode_labels is not None and len(qs) > 1:
+                text = f"car-body {mode_labels[k]}".replace("car-body car-body", "car-body")
+            elif len(qs) > 1:
+                text = f"car-body flexible (q{k + 1})"
+        else:
+            text = LABELS.get(g, g.replace("_", " "))
+            if g in ("bogie_bounce", "bogie_pitch", "bogie_longitudinal"):
+                a, b = (phi[idx[c]] for c in groups[g])
+                big = max(abs(a), abs(b))
+                if big > 0 and min(abs(a), abs(b)) > 0.2 * big:
+                    text += " (in phase)" if np.real(a * np.conj(b)) > 0 else " (opposite)"
+                elif big > 0:
+                    text += " (bogie 1)" if abs(a) > abs(b) else " (bogie 2)"
+        parts.append(text)
+    return " + ".join(parts)
+
+
+def modes_of_linear(lin: LinearSystem, damped: bool = True, fmax: float | None = None,
+                    mode_labels=None, min_frequency: float = 1e-3) -> list[Mode]:
+    """Modes of a :class:`LinearSystem`, sorted by frequency (``Mode`` of saps.modal).
+
+    Rigid-body modes (``|lambda|/2pi < min_frequency``) are dropped; real
+    (overdamped) eigenvalues are kept with damping ratio 1.
+    """
+    Mr, Dr, Kr = lin.reduced
+    r = Mr.shape[0]
+    if damped:
+        Minv = np.linalg.inv(Mr)
+        A = np.zeros((2 * r, 2 * r))
+        A[:r, r:] = np.eye(r)
+        A[r:, :r] = -Minv @ Kr
+        A[r:, r:] = -Minv @ Dr
+        lam, vec = np.linalg.eig(A)
+        keep = lam.imag >= -1e-9 * np.abs(lam)
+        lam, phis = lam[keep], vec[:r, keep]
+    else:
+        Ks = 0.5 * (Kr + Kr.T)
+        Ms = 0.5 * (Mr + Mr.T)
+        w2, phis = sl.eigh(Ks, Ms)
+        lam = 1j * np.sqrt(np.clip(w2, 0, None))
+    coords, groups = lin.coords, lin.groups
+    idx = {c: i for i, c in enumerate(coords)}
+    modes = []
+    for k in range(len(lam)):
+        mag = abs(lam[k])
+        f = mag / (2 * np.pi)
+        if f < min_frequency or (fmax is not None and f > fmax):
+            continue
+        phi = lin.T @ phis[:, k]
+        phi = phi / phi[np.argmax(np.abs(phi))]
+        energy = np.clip(np.real(np.conj(phi) * (lin.M @ phi)), 0, None)
+        total = energy.sum() or 1.0
+        share = {g: float(sum(energy[idx[c]] for c in cs) / total) for g, cs in groups.items()}
+        zeta = float(-lam[k].real / mag) + 0.0
+        modes.append(Mode(frequency_hz=f, damping_ratio=zeta,
+                          label=_label(phi, share, coords, groups, mode_labels),
+                          participation=share, shape=phi))
+    modes.sort(key=lambda m: m.frequency_hz)
+    return modes
+
+
+def detailed_modes(model_or_params, *, carbody=None, speed: float | None = None,
+                   fmax: float | None = 20.0, damped: bool = True, semi_active: bool = False,
+                   options=None, **option_kwargs) -> list[Mode]:
+    """Modes of the detailed model linearised about its static equilibrium.
+
+    Parameters
+    ----------
+    model_or_params : DetailedModel or VehicleParams
+        A built model, or parameters to build one (then ``carbody``,
+        ``speed`` [m/s, default 230 km/h] and the options are passed to
+        :func:`~saps.detailed.vehicle.build_detailed`).
+    fmax : float or None
+        Highest frequency kept [Hz].
+    damped : bool
+        Complex eigenvalues with all damping (default) or the undamped
+        problem ``K phi = w^2 M phi`` (damping ratio 0).
+
+    Returns
+    -------
+    list of saps.modal.Mode
+        Sorted by frequency; participation over the groups of
+        :attr:`DetailedModel.groups`.
+    """
+    from ..params import VehicleParams
+    from .vehicle import DetailedModel, build_detailed
+    if isinstance(model_or_params, DetailedModel):
+        if carbody is not None or speed is not None or options is not None or option_kwargs:
+            raise SapsInputError("a built model takes no carbody/speed/options",
+                                 key="detailed_modes", allowed="model alone, or params + options")
+        model = model_or_params
+    elif isinstance(model_or_params, VehicleParams):
+        model = build_detailed(model_or_params, carbody,
+                               speed=230 / 3.6 if speed is None else speed,
+                               semi_active=semi_active, options=options, **option_kwargs)
+    else:
+        raise SapsInputError("need a DetailedModel or VehicleParams", key="model_or_params",
+                             value=type(model_or_params).__name__)
+    lin = linearize(model)
+    return modes_of_linear(lin, damped=damped, fmax=fmax, mode_labels=carbody_mode_labels(model))
+
+
+def carbody_mode_labels(model):
+    """Names of the car-body's flexible modal coordinates, when they are
+    normal modes with a classification (``CarbodyModes.classification``);
+    None otherwise (Craig-Bampton coordinates have no single meaning)."""
+    cb = model.carbody
+    labels = getattr(cb, "mode_labels", None)
+    if labels is not None:
+        return list(labels)
+    cl = getattr(cb, "classification", None)
+    n = model._ffrf.get("n_modes", 0)
+    if cl is None or getattr(cb, "method", "free-free") != "free-free" or len(cl) != n:
+        return None
+    out = [None] * n
+    for info in cl:
+        k = int(getattr(info, "index", -1))
+        if 0 <= k < n:
+            out[k] = str(info.label)
+    return out if all(x is not None for x in out) else None
+
+
+def mode_table(modes, fmin: float = 0.0, fmax: float = 20.0, min_share: float = 0.05,
+               oscillatory_only: bool = True) -> str:
+    """Plain-text table: frequency, damping ratio, label, main participations."""
+    rows = [f"{'f [Hz]':>7} {'zeta':>6}  {'label':<55} participation"]
+    for m in modes:
+        if not (fmin <= m.frequency_hz <= fmax):
+            continue
+        if oscillatory_only and m.damping_ratio >= 0.999:
+            continue
+        part = ", ".join(f"{g} {v:.2f}" for g, v in sorted(m.participation.items(),
+                                                             key=lambda kv: -kv[1])
+                         if v >= min_share)
+        rows.append(f"{m.frequency_hz:7.2f} {m.damping_ratio:6.3f}  {m.label:<55} {part}")
+    return "\n".join(rows)
+
+
+def harmonic_response(model, speeds, wavelength: float = 5.45, amplitude: float = 1e-3,
+                      lin: LinearSystem | None = None) -> np.ndarray:
+    """Steady-state vertical floor accelerations [m/s^2] (front, centre, rear)
+    of the linearised model on a harmonic track ``z(s) = amplitude cos(2 pi s/wavelength)``.
+
+    Each wheel sees ``amplitude exp(i k (V t + X_j))`` through its linearised
+    Hertz spring and contact damper (``k = dP/d delta = 1.5 P^(1/3)/G`` at
+    the static load): ``(K - w^2 M + i w D) x = sum_wheels J_w^T (k + i w c) z_j``
+    on the constraint null space.  Needs Hertz wheelsets.
+
+    Returns
+    -------
+    ndarray (len(speeds), 3)
+        Amplitudes at the car-body floor sensors.
+    """
+    from .vehicle import _rigid_rows
+    if not model.contacts:
+        raise SapsInputError("harmonic response needs Hertz wheelsets", key="wheelsets",
+                             value=model.options.wheelsets, allowed="hertz")
+    if not (wavelength > 0 and amplitude > 0):
+        raise SapsInputError("wavelength and amplitude must be > 0", key="wavelength",
+                             value=(wavelength, amplitude))
+    lin = linearize(model) if lin is None else lin
+    T = lin.T
+    Mr, Dr, Kr = lin.reduced
+    G = model._hertz["G"]
+    c_c = model._hertz["c_contact"]
+    loads = np.clip(model.static["wheel_loads_n"], 1.0, None)
+    k_w = 1.5 * loads ** (1 / 3) / G
+    b_c = model.params.wheel_rail.half_contact_distance
+    rows = []
+    for j in range(len(model.axle_positions)):
+        for sy in (1.0, -1.0):
+            rows.append(_rigid_rows(model, f"wheelset{j + 1}", (0.0, sy * b_c, 0.0))[2])
+    Jw = np.array(rows)                                    # 8 x n
+    Jf = model._J_sensor[:3]                               # floor rows
+    kwave = 2 * np.pi / wavelength
+    phase = np.repeat(np.exp(1j * kwave * np.asarray(model.axle_positions)), 2)
+    out = []
+    for V in np.atleast_1d(np.asarray(speeds, float)):
+        w = kwave * V
+        f = Jw.T @ ((k_w + 1j * w * c_c) * amplitude * phase)
+        y = np.linalg.solve(Kr - w**2 * Mr + 1j * w * Dr, T.T @ f)
+        out.append(np.abs(-(w**2) * (Jf @ (T @ y))))
+    return np.array(out)

@@ -1,0 +1,722 @@
+"""Sweeps: many cases (model x controller x design model x speed x seed), in parallel.
+
+* :class:`Case` -- everything that defines one run (frozen, hashable).
+* :func:`expand_cases` -- the cross product of the sweep's axes, validated.
+* :func:`run_case` -- one case, as a pure function of (case, vehicle) that a
+  worker process imports: design (cached per process), plant run, evaluation;
+  an exception becomes a ``failed`` record with its type and message.
+* :func:`run_sweep` -- skips what the store already holds, runs the rest on
+  local processes (:class:`concurrent.futures.ProcessPoolExecutor`) or on a
+  Dask cluster (``scheduler=ADDRESS``), writes each case as soon as it is
+  done (see :mod:`saps.store`), shows a progress bar (tqdm, on stderr, only
+  on a terminal), and stops cleanly on Ctrl-C / SIGTERM keeping every
+  finished case.  Rerunning the same sweep computes only what is missing.
+
+Plant models are looked up by name in a registry (:func:`register_plant`):
+``classic`` and ``coupling`` run :func:`saps.simulate.simulate`; ``detailed``
+is resolved lazily from ``saps.detailed.sweep:simulate_case`` and a case of a
+model that cannot be loaded fails with a recorded
+:class:`ModelUnavailableError` while the other cases go on.  A plant is a
+callable ``plant(case, params, design) -> saps.simulate.Result`` whose
+channels include ``a_front``, ``a_centre``, ``a_rear`` and, in closed loop,
+the ``damper<k>_force/_demand/_velocity`` and ``u_ref<j>/u_applied<j>``
+channels of :func:`saps.simulate.simulate`.
+
+Reproducibility: a case's numbers depend only on its settings (the seed
+drives the track and the sensor noise) and the vehicle file, never on the
+worker, the number of jobs or the order of completion.
+
+Failures: an exception inside a case (bad controller, divergence, a model
+that is not available) is stored as a ``failed`` case and kept on reruns
+(``retry_failed=True`` runs them again); a case lost to the infrastructure
+(a worker process that died, a Dask worker that was killed) is stored as
+failed with ``error.retryable = true`` and is run again by the next sweep.
+
+Local worker processes are *spawned* (not forked), so a script that calls
+:func:`run_sweep` with ``jobs > 1`` must guard its top level with
+``if __name__ == "__main__":`` (as for any spawned multiprocessing); the
+``saps`` command and ``python -c`` need nothing.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import dataclasses
+import hashlib
+import importlib
+import json
+import math
+import multiprocessing
+import os
+import re
+import signal
+import socket
+import sys
+import threading
+import time
+import traceback
+import uuid
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterable
+
+import numpy as np
+
+from . import __version__
+from .errors import SapsError, SapsInputError
+from .store import ResultStore, _utc
+from .track import DEFAULT_TRACK
+
+#: bump when what run_case computes changes, so old results are not reused
+CASE_HASH_VERSION = 1
+DEFAULT_DURATION = 60.0          # s; issue 6: speed sweeps use >= 60 s per case
+WINDOW_SECONDS = 10.0            # time-history window stored per case
+WINDOW_RATE = 250.0              # Hz, target rate of the decimated window
+DESIGN_MODELS = ("coupling", "classic")
+CHOICES = {"dampers": ("semi-active", "active"), "lag": ("force", "coefficient"),
+           "estimator": ("kalman", "true")}
+
+
+class ModelUnavailableError(SapsError):
+    """The plant model of a case is registered but cannot be loaded here."""
+
+
+# ------------------------------------------------------------------- the case
+@dataclass(frozen=True)
+class Case:
+    """One run of a sweep.  Speeds in km/h (as at the CLI), times in s.
+
+    ``design_model`` is ``None`` for the passive vehicle and defaults to
+    ``"coupling"`` otherwise; ``weights`` are the LQR weights, filled in from
+    the controller name by :meth:`resolved` (so that a re-tuned preset gives
+    a new case, not a stale result).
+    """
+
+    model: str = "coupling"
+    controller: str = "passive"
+    speed_kmh: float = 230.0
+    seed: int = 1
+    duration: float = DEFAULT_DURATION
+    design_model: str | None = None
+    track: str = DEFAULT_TRACK
+    dt: float = 1e-3
+    settle: float = 3.0
+    dampers: str = "semi-active"
+    lag: str = "force"
+    estimator: str = "kalman"
+    sensor_noise: float = 0.0
+    design_speed_kmh: float = 230.0
+    sensor_sigma: float = 0.02
+    weights: tuple | None = None            # ((name, value), ...) sorted
+
+    def __post_init__(self):
+        s = object.__setattr__
+        if isinstance(self.weights, dict):
+            s(self, "weights", tuple(sorted((str(k), float(v)) for k, v in self.weights.items())))
+        elif self.weights is not None:
+            s(self, "weights", tuple(sorted((str(k), float(v)) for k, v in self.weights)))
+        for name in ("speed_kmh", "duration", "dt", "settle", "sensor_noise",
+                     "design_speed_kmh", "sensor_sigma"):
+            v = getattr(self, name)
+            if isinstance(v, (int, float, np.number)) and not isinstance(v, bool):
+                v = float(v)            # 12 significant digits: 150.10000000000002 -> 150.1
+                s(self, name, float(f"{v:.12g}") if math.isfinite(v) else v)
+        if isinstance(self.seed, (np.integer,)):
+            s(self, "seed", int(self.seed))
+        if self.controller == "passive":
+            s(self, "design_model", None)
+            s(self, "weights", None)
+        elif self.design_model is None:
+            s(self, "design_model", "coupling")
+
+    @property
+    def passive(self) -> bool:
+        return self.controller == "passive" and not self.weights
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["weights"] = dict(self.weights) if self.weights is not None else None
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Case":
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(d) - names
+        if unknown:
+            raise SapsInputError("unknown case settings", key="case", value=sorted(unknown),
+                                 allowed=", ".join(sorted(names)))
+        return cls(**d)
+
+    def resolved(self) -> "Case":
+        """The same case with the controller's weights filled in (if resolvable)."""
+        if self.controller == "passive" or self.weights is not None:
+            return self
+        from .control import resolve_controller
+        try:
+            w = resolve_controller(self.controller)
+        except SapsInputError:
+            return self                  # run_case records the error
+        return dataclasses.replace(self, weights=w)
+
+    def check(self) -> "Case":
+        """Validate names and values (raises :class:`SapsInputError`)."""
+        from .control import resolve_controller
+        if self.model not in plant_names():
+            raise SapsInputError("unknown model", key="--model", value=self.model,
+                                 allowed=", ".join(plant_names()))
+        if self.weights is None:
+            resolve_controller(self.controller)
+        if not self.passive and self.design_model not in DESIGN_MODELS:
+            raise SapsInputError("unknown design model", key="--design-model",
+                                 value=self.design_model, allowed=", ".join(DESIGN_MODELS))
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
+            raise SapsInputError("seed must be a non-negative integer", key="--seeds",
+                                 value=self.seed, allowed="0, 1, 2, ...")
+        self.run_settings().check()
+        for key, allowed in CHOICES.items():
+            if getattr(self, key) not in allowed:
+                raise SapsInputError(f"unknown {key} option", key=f"--{key}",
+                                     value=getattr(self, key), allowed=", ".join(allowed))
+        if not (self.sensor_noise >= 0):
+            raise SapsInputError("sensor noise must not be negative", key="--sensor-noise",
+                                 value=self.sensor_noise, allowed=">= 0 m/s^2")
+        if not (1 <= self.design_speed_kmh <= 400):
+            raise SapsInputError("design speed out of range", key="--design-speed",
+                                 value=self.design_speed_kmh, allowed="1..400 km/h")
+        if not (self.sensor_sigma > 0):
+            raise SapsInputError("sensor noise model must be > 0", key="--sensor-sigma",
+                                 value=self.sensor_sigma, allowed="> 0 m/s^2")
+        from . import track
+        track.parse_track_spec(self.track)
+        return self
+
+    def run_settings(self):
+        from .simulate import RunSettings
+        return RunSettings(model=self.model, speed=self.speed_kmh / 3.6, duration=self.duration,
+                           seed=self.seed, track=self.track, dt=self.dt, settle=self.settle,
+                           controller=self.controller)
+
+    def label(self) -> str:
+        """Readable part of the case id, e.g. ``coupling_Q2_230kmh_seed1``."""
+        ctrl = self.controller
+        if not self.passive and self.design_model != "coupling":
+            ctrl += f"-on-{self.design_model}"
+        parts = [self.model, ctrl, f"{self.speed_kmh:g}kmh", f"seed{self.seed}"]
+        return "_".join(re.sub(r"[^A-Za-z0-9.+-]+", "-", str(p)) for p in parts)
+
+
+def case_id(case: Case, vehicle_digest: str) -> str:
+    """Readable prefix + a stable hash of the full settings and the vehicle digest."""
+    key = json.dumps({"case": case.resolved().to_dict(), "vehicle_digest": vehicle_digest,
+                      "v": CASE_HASH_VERSION}, sort_keys=True, separators=(",", ":"))
+    return f"{case.label()}_{hashlib.sha256(key.encode()).hexdigest()[:12]}"
+
+
+def expand_cases(models: Iterable[str], speeds: Iterable[float], controllers: Iterable[str],
+                 design_models: Iterable[str] = ("coupling",), seeds: Iterable[int] = (1,),
+                 duration: float = DEFAULT_DURATION, track: str = DEFAULT_TRACK,
+                 check: bool = True, **options) -> list[Case]:
+    """The cross product model x controller x design model x speed x seed.
+
+    The passive vehicle has no design model, so it appears once per
+    (model, speed, seed).  ``options`` are further :class:`Case` fields
+    (``dampers``, ``lag``, ``estimator``, ``sensor_noise``, ``dt``,
+    ``design_speed_kmh``, ``sensor_sigma``, ``settle``).  With ``check``
+    every case is validated (:class:`SapsInputError` names the bad value).
+    """
+    names = {f.name for f in dataclasses.fields(Case)}
+    bad = set(options) - names
+    if bad:
+        raise SapsInputError("unknown case option", key="options", value=sorted(bad),
+                             allowed=", ".join(sorted(names)))
+    out, seen = [], set()
+    design_models = list(design_models) or ["coupling"]
+    for model in models:
+        for ctrl in controllers:
+            for dm in (design_models if ctrl != "passive" else [None]):
+                for v in speeds:
+                    for seed in seeds:
+                        c = Case(model=model, controller=ctrl, design_model=dm,
+                                 speed_kmh=float(v), seed=int(seed), duration=float(duration),
+                                 track=track, **options).resolved()
+                        if c not in seen:
+                            seen.add(c)
+                            out.append(c.check() if check else c)
+    return out
+
+
+def cases_from_manifest(store: ResultStore | str | Path) -> list[Case]:
+    """The cases listed in a store's manifest (to resume a sweep from its folder)."""
+    store = store if isinstance(store, ResultStore) else ResultStore(store, create=False)
+    m = store.manifest()
+    if m is None:
+        raise SapsInputError("the result store has no manifest", key="DIR", value=str(store.path))
+    return [Case.from_dict(c["case"]) for c in m["cases"]]
+
+
+# ------------------------------------------------------------------- plants
+def _reduced_plant(case: Case, params, design):
+    from .simulate import simulate
+    return simulate(params, case.run_settings(), design=design, dampers=case.dampers,
+                    sensor_noise=case.sensor_noise, lag=case.lag, estimator=case.estimator)
+
+
+_PLANTS: dict[str, Callable | str] = {
+    "classic": _reduced_plant,
+    "coupling": _reduced_plant,
+    # the detailed Exudyn model: resolved on first use (in the worker)
+    "detailed": "saps.detailed.sweep:simulate_case",
+}
+
+
+def register_plant(name: str, plant: Callable | str) -> None:
+    """Register a plant model: a callable ``(case, params, design) -> Result``
+    or a lazy ``"module:function"`` reference.  Worker processes import
+    saps afresh, so register at import time of a module they import (or use
+    a ``"module:function"`` string)."""
+    _PLANTS[name] = plant
+
+
+def plant_names() -> list[str]:
+    return list(_PLANTS)
+
+
+def get_plant(name: str) -> Callable:
+    try:
+        entry = _PLANTS[name]
+    except KeyError:
+        raise SapsInputError("unknown model", key="--model", value=name,
+                             allowed=", ".join(plant_names())) from None
+    if callable(entry):
+        return entry
+    module, _, func = entry.partition(":")
+    try:
+        fn = getattr(importlib.import_module(module), func)
+    except (ImportError, AttributeError) as exc:
+        raise ModelUnavailableError(
+            f"model {name!r} is not available in this installation "
+            f"({entry} cannot be loaded: {type(exc).__name__}: {exc})") from None
+    _PLANTS[name] = fn
+    return fn
+
+
+# ------------------------------------------------------------------- run one case
+_VEHICLES: dict = {}
+_DESIGNS: dict = {}
+
+
+def vehicle_digest(params) -> str:
+    """The vehicle file's digest, or a hash of the parameters for an in-memory vehicle."""
+    if getattr(params, "digest", ""):
+        return params.digest
+    return hashlib.sha256(params.model_dump_json(exclude={"source", "digest"})
+                          .encode()).hexdigest()[:16]
+
+
+def _vehicle(vehicle):
+    from .params import VehicleParams, load_vehicle
+    if isinstance(vehicle, VehicleParams):
+        return vehicle
+    key = None if vehicle is None else str(Path(vehicle).resolve())
+    if key is not None:
+        try:
+            key = (key, os.stat(key).st_mtime_ns)
+        except OSError:
+            pass
+    if key not in _VEHICLES:
+        _VEHICLES[key] = load_vehicle(vehicle)
+    return _VEHICLES[key]
+
+
+def _design(case: Case, params):
+    """The LQG design of a case, cached per process."""
+    if case.passive:
+        return None
+    from .control import NoiseModel, design_lqg, resolve_controller
+    weights = dict(case.weights) if case.weights is not None else resolve_controller(case.controller)
+    if weights is None:
+        return None
+    key = (vehicle_digest(params), tuple(sorted(weights.items())), case.design_model,
+           case.design_speed_kmh, case.sensor_sigma, case.dt, case.controller)
+    if key not in _DESIGNS:
+        _DESIGNS[key] = design_lqg(params, weights, design_model=case.design_model,
+                                   speed=case.design_speed_kmh / 3.6,
+                                   noise=NoiseModel(sensor_sigma=case.sensor_sigma),
+                                   name=case.controller, controller_rate=1.0 / case.dt)
+    return _DESIGNS[key]
+
+
+def _window(result, seconds=WINDOW_SECONDS, rate=WINDOW_RATE) -> dict:
+    from scipy.signal import decimate
+    fs = result.fs
+    n = min(len(result.t), int(round(seconds * fs)) + 1)
+    q = max(1, int(round(fs / rate)))
+    sl = slice(len(result.t) - n, None)
+
+    def dec(x):
+        x = np.asarray(x[sl], float)
+        return decimate(x, q, ftype="fir", zero_phase=True) if q > 1 else x
+    ch = result.channels
+    out = {"window_t": result.t[sl][::q][:len(dec(ch["a_front"]))]}
+    for pos in ("front", "centre", "rear"):
+        out[f"window_a_{pos}"] = dec(ch[f"a_{pos}"])
+    nd = sum(1 for k in ch if k.startswith("damper") and k.endswith("_force"))
+    if nd:
+        out["window_damper_force"] = np.array([dec(ch[f"damper{d + 1}_force"])
+                                               for d in range(nd)])
+    return out
+
+
+ARRAY_UNITS = {"f": "Hz", "S_front": "(m/s^2)^2/Hz", "S_centre": "(m/s^2)^2/Hz",
+               "S_rear": "(m/s^2)^2/Hz", "window_t": "s", "window_a_front": "m/s^2",
+               "window_a_centre": "m/s^2", "window_a_rear": "m/s^2", "window_damper_force": "N"}
+
+
+def run_case(case: Case, vehicle=None) -> dict:
+    """Run one case; never raises for a failing case (only for KeyboardInterrupt).
+
+    Parameters
+    ----------
+    case : Case
+    vehicle : path, VehicleParams or None (the default vehicle)
+
+    Returns
+    -------
+    dict
+        ``{"id": str, "record": dict, "arrays": dict | None}`` -- what
+        :meth:`saps.store.ResultStore.write_case` stores.
+    """
+    from . import comfort
+    t0, started = time.perf_counter(), time.time()
+    case = case.resolved()
+    record = {"status": "failed", "saps_version": __version__, "case": case.to_dict(),
+              "seed": case.seed, "vehicle": None, "vehicle_digest": None, "run_settings": None,
+              "metrics": None, "dampers": None, "design": None, "error": None, "warnings": [],
+              "started_utc": _utc(started), "host": socket.gethostname(), "pid": os.getpid()}
+    arrays = None
+    cid = None
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            params = _vehicle(vehicle)
+            digest = vehicle_digest(params)
+            cid = case_id(case, digest)
+            record["vehicle"], record["vehicle_digest"] = params.source, digest
+            from .simulate import damper_statistics, evaluate
+            plant = get_plant(case.model)
+            design = _design(case, params)
+            result = plant(case, params, design)
+            ev = evaluate(result)
+            fs = result.fs
+            f, S = None, {}
+            for pos in ("front", "centre", "rear"):
+                f, S[f"S_{pos}"] = comfort.psd(result.channels[f"a_{pos}"], fs)
+            arrays = {"f": f, **S, **_window(result)}
+            record.update(
+                status="ok", metrics=ev, dampers=damper_statistics(result, params),
+                design=design.summary() if design is not None else None,
+                run_settings={**dataclasses.asdict(result.settings)},
+                track_source=result.meta.get("track_source"),
+                simulated_time_s=result.settings.duration,
+                plant_wall_time_s=result.meta.get("wall_time_s"),
+                array_units={k: ARRAY_UNITS.get(k, "") for k in arrays})
+        except Exception as exc:  # noqa: BLE001 -- every failure is recorded
+            record["status"] = "failed"
+            record["error"] = {"type": type(exc).__name__, "message": str(exc),
+                               "traceback": "".join(traceback.format_exception(exc))[-4000:]}
+            arrays = None
+    msgs = []
+    for w in caught:
+        m = f"{w.category.__name__}: {w.message}"
+        if m not in msgs:
+            msgs.append(m)
+    record["warnings"] = msgs
+    record["wall_time_s"] = time.perf_counter() - t0
+    record["finished_utc"] = _utc()
+    if cid is None:
+        cid = case_id(case, "unknown-vehicle")
+    return {"id": cid, "record": record, "arrays": arrays}
+
+
+# ------------------------------------------------------------------- the sweep
+@dataclass
+class SweepSummary:
+    """What a call of :func:`run_sweep` did."""
+
+    store: str
+    total: int = 0          # cases of this sweep
+    skipped: int = 0        # already in the store (done, or failed and not retried)
+    ran: int = 0            # computed by this call
+    ok: int = 0             # ... and succeeded
+    failed: int = 0         # ... and failed (recorded with their error)
+    remaining: int = 0      # not computed (interrupted)
+    interrupted: bool = False
+    wall_time_s: float = 0.0
+    jobs: int = 1
+    backend: str = "inline"
+    failed_ids: list = field(default_factory=list)
+    worker_restarts: int = 0
+    removed_temporary: int = 0
+
+    def to_json(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def format_summary(s: SweepSummary) -> str:
+    """The closing lines of ``saps sweep``."""
+    lines = [f"saps sweep: {s.total} cases in {s.store}: {s.skipped} already there, "
+             f"{s.ran} run now ({s.ok} ok, {s.failed} failed) in {s.wall_time_s:.1f} s "
+             f"({s.backend}, {s.jobs} worker{'s' if s.jobs != 1 else ''})"]
+    if s.failed:
+        lines.append(f"{s.failed} case(s) failed, their errors are recorded: "
+                     f"saps results {s.store}")
+    if s.interrupted:
+        lines.append(f"interrupted: {s.remaining} case(s) not run; rerun the same command "
+                     "to finish (completed cases are kept)")
+    return "\n".join(lines)
+
+
+def _default_jobs() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def _worker_init():
+    # Ctrl-C goes to the whole process group: only the parent handles it
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _kill_pool(ex: cf.ProcessPoolExecutor):
+    if hasattr(ex, "terminate_workers"):          # Python >= 3.14
+        with contextlib.suppress(Exception):
+            ex.terminate_workers()
+        return
+    for p in list((getattr(ex, "_processes", None) or {}).values()):
+        with contextlib.suppress(Exception):
+            p.terminate()
+
+
+def _failed_outside(case: Case, digest: str, exc: BaseException, where: str) -> dict:
+    """A failed record for an error outside run_case (a worker that died)."""
+    return {"id": case_id(case, digest), "arrays": None, "record": {
+        "status": "failed", "saps_version": __version__, "case": case.to_dict(),
+        "seed": case.seed, "metrics": None, "dampers": None, "design": None, "warnings": [],
+        "error": {"type": type(exc).__name__, "message": f"{where}: {exc}", "traceback": "",
+                  "retryable": True},
+        "wall_time_s": None, "finished_utc": _utc()}}
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    """SIGTERM (``kill``) stops the sweep like Ctrl-C: finished cases are kept."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+    old = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def _progress_bar(total: int, progress: bool, desc: str):
+    from tqdm import tqdm
+    disable = (not progress) or not (hasattr(sys.stderr, "isatty") and sys.stderr.isatty())
+    return tqdm(total=total, desc=desc, unit="case", file=sys.stderr, disable=disable,
+                dynamic_ncols=True, smoothing=0.1)
+
+
+def run_sweep(cases: Iterable[Case], store: ResultStore | str | Path, *, vehicle=None,
+              jobs: int | None = None, scheduler=None, progress: bool = True,
+              retry_failed: bool = False, description: dict | None = None) -> SweepSummary:
+    """Run every case not yet in the store; write each one as it completes.
+
+    Parameters
+    ----------
+    cases : iterable of Case
+    store : ResultStore or folder
+    vehicle : path, VehicleParams or None (default vehicle)
+    jobs : int, optional
+        Local worker processes (default: the usable cores).  ``1`` runs in
+        this process.  Ignored with ``scheduler``.
+    scheduler : str or distributed.Client, optional
+        A Dask scheduler address (``tcp://host:8786``) or a Client; the
+        workers need saps installed (the vehicle is sent to them).
+    progress : bool
+        A progress bar on stderr (only when stderr is a terminal).
+    retry_failed : bool
+        Run cases recorded as failed again (default: keep their record).
+    description : dict, optional
+        Stored in the manifest under ``"sweep"`` (e.g. the command line).
+
+    Ctrl-C or SIGTERM cancels what is pending and returns with
+    ``interrupted=True``; everything finished is in the store.
+    """
+    wall0 = time.perf_counter()
+    params = _vehicle(vehicle)
+    digest = vehicle_digest(params)
+    store = store if isinstance(store, ResultStore) else ResultStore(store)
+    if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
+        raise SapsInputError("jobs must be a positive integer", key="--jobs", value=jobs,
+                             allowed="1, 2, ...")
+    unique: dict[str, Case] = {}
+    for c in cases:
+        c = c.resolved()
+        unique.setdefault(case_id(c, digest), c)
+    summary = SweepSummary(store=str(store.path), total=len(unique))
+    with store.lock():
+        summary.removed_temporary = len(store.clean_temporary())
+        store.write_manifest([(cid, c.to_dict()) for cid, c in unique.items()],
+                             vehicle=params.source, vehicle_digest=digest, extra=description)
+        todo = []
+        for cid, c in unique.items():
+            state, rec = store.state(cid)
+            retry = retry_failed or (state == "failed" and bool((rec.get("error") or {})
+                                                                .get("retryable")))
+            if state == "ok" or (state == "failed" and not retry):
+                summary.skipped += 1
+            else:
+                todo.append((cid, c))
+        summary.remaining = len(todo)
+        if scheduler is not None:
+            summary.backend = "dask"
+        else:
+            summary.jobs = max(1, min(jobs or _default_jobs(), len(todo) or 1))
+            summary.backend = "inline" if summary.jobs == 1 else "processes"
+        bar = _progress_bar(len(todo), progress,
+                            f"saps sweep ({summary.skipped} of {summary.total} already done)"
+                            if summary.skipped else "saps sweep")
+
+        def done(out: dict, expected: str):
+            if out["id"] != expected:          # cannot happen unless the hash changed
+                out["record"]["id_computed_by_worker"] = out["id"]
+            store.write_case(expected, out["record"], out["arrays"])
+            summary.ran += 1
+            summary.remaining -= 1
+            if out["record"]["status"] == "ok":
+                summary.ok += 1
+            else:
+                summary.failed += 1
+                summary.failed_ids.append(expected)
+                bar.set_postfix_str(f"{summary.failed} failed")
+            bar.update(1)
+
+        try:
+            with _sigterm_as_interrupt():
+                if not todo:
+                    pass
+                elif scheduler is not None:
+                    _run_dask(todo, params, digest, scheduler, done, summary)
+                elif summary.jobs == 1:
+                    for cid, c in todo:
+                        done(run_case(c, params), cid)
+                else:
+                    summary.worker_restarts = _run_pool(todo, params, digest, summary.jobs, done)
+        except KeyboardInterrupt:
+            summary.interrupted = True
+        finally:
+            bar.close()
+            with contextlib.suppress(OSError):
+                store.write_table()
+    summary.wall_time_s = time.perf_counter() - wall0
+    return summary
+
+
+def _run_pool(todo, params, digest, jobs, done, max_restarts: int = 2) -> int:
+    """Local processes; a pool whose worker died (segfault, OOM) is restarted
+    and the unfinished cases resubmitted (at most ``max_restarts`` times)."""
+    ctx = multiprocessing.get_context("spawn")       # no fork of a threaded parent
+    pending = list(todo)
+    restarts = 0
+    while pending:
+        ex = cf.ProcessPoolExecutor(max_workers=min(jobs, len(pending)), mp_context=ctx,
+                                    initializer=_worker_init)
+        broken, futs, broken_exc = [], {}, None
+        try:
+            futs = {ex.submit(run_case, c, params): (cid, c) for cid, c in pending}
+            for fut in cf.as_completed(futs):
+                cid, c = futs[fut]
+                try:
+                    out = fut.result()
+                except cf.process.BrokenProcessPool as exc:
+                    broken.append((cid, c))
+                    broken_exc = exc
+                    continue
+                except Exception as exc:  # noqa: BLE001 (pickling errors etc.)
+                    out = _failed_outside(c, digest, exc, "the worker could not run the case")
+                done(out, cid)
+        except BaseException:
+            for f in futs:
+                f.cancel()
+            _kill_pool(ex)
+            ex.shutdown(wait=True, cancel_futures=True)
+            raise
+        ex.shutdown(wait=True)
+        if not broken:
+            break
+        if len(broken) == len(pending):
+            raise SapsError(
+                "the sweep's worker processes died before finishing any case "
+                f"({broken_exc}). If run_sweep is called from a script, the script must "
+                "guard it with `if __name__ == \"__main__\":` (worker processes are "
+                "spawned and import the main module); otherwise run with jobs=1 to see "
+                "the error")
+        restarts += 1
+        if restarts > max_restarts:
+            for cid, c in broken:
+                done(_failed_outside(c, digest, RuntimeError(
+                    "a worker process died while this case was pending or running, "
+                    f"{restarts} times ({broken_exc})"), "worker crashed"), cid)
+            break
+        pending = broken
+    return restarts
+
+
+def _run_dask(todo, params, digest, scheduler, done, summary):
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise SapsInputError("the Dask path needs the 'distributed' package",
+                             key="--scheduler", allowed="pip install distributed") from None
+    own = not hasattr(scheduler, "submit")
+    if own:
+        try:
+            client = Client(scheduler, set_as_default=False)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise SapsInputError(f"cannot connect to the Dask scheduler ({exc})",
+                                 key="--scheduler", value=str(scheduler),
+                                 allowed="the address of a running dask scheduler, "
+                                         "e.g. tcp://host:8786") from None
+    else:
+        client = scheduler
+    futs = []
+    try:
+        with contextlib.suppress(Exception):
+            summary.jobs = int(sum(client.nthreads().values())) or 1
+        run = uuid.uuid4().hex[:8]
+        keys = [f"saps-case-{cid}-{run}" for cid, _ in todo]
+        futs = client.map(run_case, [c for _, c in todo], vehicle=params, key=keys)
+        by_key = {f.key: (cid, c) for f, (cid, c) in zip(futs, todo)}
+        for fut in as_completed(futs, loop=client.loop):
+            cid, c = by_key[fut.key]
+            try:
+                out = fut.result()
+            except Exception as exc:  # noqa: BLE001 (KilledWorker, lost workers, ...)
+                out = _failed_outside(c, digest, exc, "the Dask worker could not run the case")
+            fut.release()
+            done(out, cid)
+    except BaseException:
+        with contextlib.suppress(Exception):
+            client.cancel(futs)
+        raise
+    finally:
+        if own:
+            with contextlib.suppress(Exception):
+                client.close()
