@@ -16,10 +16,12 @@ $(STAMP): pyproject.toml constraints.txt
 
 setup: $(STAMP)
 
-# The main job. Until the paper study exists (issue 6) this is the passive
-# 7-DOF-Coupling run at the paper's critical speed, 230 km/h.
+# The main job: the paper study with the default vehicle (every figure and
+# table, then results/paper/report.html). It runs on the 7-DOF-Coupling plant
+# until the detailed Exudyn plant is fast enough for the whole study in
+# 15 minutes (see docs/status.md); `saps paper --plant detailed` is the full one.
 main: $(STAMP)
-	$(BIN)/saps run --model coupling --speed 230 --out results/main
+	$(BIN)/saps paper --plant coupling --out results/paper
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -384,6 +384,32 @@ def cmd_results(args):
     return 0
 
 
+def cmd_paper(args):
+    import time
+    from .paper import build_report, run_paper
+    seeds = [int(x) for x in _parse_range(args.seeds, "--seeds")]
+    if args.duration < 5:
+        raise SapsInputError("duration too short", key="--duration", value=args.duration,
+                             allowed=">= 5 s (>= 60 s for the paper's N_MVz)")
+    _vehicle(args)
+    t0 = time.perf_counter()
+    out = Path(args.out)
+    r = run_paper(out, plant=args.plant, duration=args.duration, seeds=seeds, jobs=args.jobs,
+                  scheduler=args.scheduler, vehicle=args.vehicle, progress=not args.no_progress)
+    html = build_report(out, out / "report.html", vehicle=args.vehicle)
+    s = r["sweep"]
+    print(f"saps paper: {r['n_cases']} cases ({s.skipped} already done, {s.ok} run, {s.failed} failed) "
+          f"on the {args.plant} plant; report {html}; wall time {time.perf_counter() - t0:.0f} s")
+    return 130 if s.interrupted else (EXIT_SIMULATION if s.failed else 0)
+
+
+def cmd_report(args):
+    from .paper import build_report
+    html = build_report(Path(args.dir), Path(args.out), vehicle=args.vehicle)
+    print(f"wrote {html}")
+    return 0
+
+
 def cmd_track(args):
     from . import track
     p = _vehicle(args)
@@ -571,6 +597,20 @@ def build_parser() -> argparse.ArgumentParser:
     sp = add("results", "list what a result store holds and what is missing", cmd_results)
     sp.add_argument("dir", metavar="DIR")
     sp.add_argument("--json", action="store_true")
+
+    sp = add("paper", "run the whole paper study (every figure and table), then the report",
+             cmd_paper)
+    sp.add_argument("--out", default="results/paper", metavar="DIR")
+    sp.add_argument("--plant", choices=("detailed", "coupling", "classic"), default="detailed")
+    sp.add_argument("--duration", type=float, default=60.0, metavar="S")
+    sp.add_argument("--seeds", default="1,2,3", metavar="N,N,...")
+    sp.add_argument("--jobs", type=int, default=None, metavar="N")
+    sp.add_argument("--scheduler", metavar="ADDRESS")
+    sp.add_argument("--no-progress", action="store_true")
+
+    sp = add("report", "build the HTML report of a paper run", cmd_report)
+    sp.add_argument("dir", metavar="DIR", help="the --out folder of saps paper")
+    sp.add_argument("--out", required=True, metavar="PATH")
 
     sp = add("calibrate", "fit xi_1 and H_cb of the beam to the FE car-body (Sec. 3.2.2)",
              cmd_calibrate)

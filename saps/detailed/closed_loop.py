@@ -24,6 +24,22 @@ from ..params import VehicleParams
 from ..simulate import Result, RunSettings
 
 
+def true_reduced_state(model) -> np.ndarray:
+    """The detailed model's rigid coordinates in the reduced models' state
+    order (Eq. 11) with the bending pair q, q' set to NaN (the FE car-body has
+    no single beam coordinate).  Pitch: the reduced models take nose-up
+    positive, a rotation about +y (y to the left) is nose-down, so theta = -ry."""
+    q = np.asarray(model.mbs.systemData.GetODE2Coordinates())
+    v = np.asarray(model.mbs.systemData.GetODE2Coordinates_t())
+    idx = model.coordinate_index
+    out = []
+    for name, sign in (("carbody.z", 1), ("carbody.ry", -1), ("bogie1.z", 1), ("bogie1.ry", -1),
+                       ("bogie2.z", 1), ("bogie2.ry", -1)):
+        i = idx(name)
+        out += [sign * q[i], sign * v[i]]
+    return np.array(out + [np.nan, np.nan])
+
+
 class SampledSAPSHook:
     """``hook(t, model)`` for :func:`simulate_detailed`: LQG + dampers at rate 1/h."""
 
@@ -34,6 +50,7 @@ class SampledSAPSHook:
         self.noise = sensor_noise
         self.rng = np.random.default_rng([seed, 7919])
         self.log_t, self.log_uref, self.log_demand, self.log_xhat = [], [], [], []
+        self.log_true = []
 
     def __call__(self, t, model):
         if t + 1e-9 * self.h < self.next_t:
@@ -47,6 +64,7 @@ class SampledSAPSHook:
         self.log_uref.append(self.c.uref.copy())
         self.log_demand.append(self.c.dampers.demand.copy())
         self.log_xhat.append(self.c.lqg.x.copy())
+        self.log_true.append(true_reduced_state(model))
         self.next_t += self.h * max(1, int(np.floor((t - self.next_t) / self.h + 1e-9)) + 1)
 
     def held_on(self, t_grid, values):
@@ -95,8 +113,11 @@ def simulate_detailed_case(params: VehicleParams, settings: RunSettings, design=
             res.channels[f"u_applied{j + 1}"] = uapp[:, j]
         for d in range(n_d):
             res.channels[f"damper{d + 1}_demand"] = demand[:, d]
+        true = hook.held_on(t_abs, hook.log_true)
         for i, name in enumerate(design.model.states):
             res.channels[f"est_{name}"] = xhat[:, i]
+            if np.isfinite(true[:, i]).all():
+                res.channels[f"true_{name}"] = true[:, i]
         res.meta["design"] = design.summary()
         res.meta["controller_samples"] = len(hook.log_t)
     res.settings = settings

@@ -1,0 +1,332 @@
+"""The paper study end to end: run every figure's cases, then plot and report.
+
+Each figure of the paper has a small config in ``studies/figNN_*.toml``
+(title, kind, plant(s), speeds, controllers, design models).  ``run_paper``
+unions their cases into one sweep (:mod:`saps.sweep`, resumable, parallel),
+adds the modal analysis (Fig. 3) and the beam calibration (Fig. 7), and
+``build_report`` turns the stored results into figures, tables and the
+paper-vs-saps comparison.  Running and plotting are separate: the report is
+built from the result store alone.
+"""
+
+from __future__ import annotations
+
+import json
+import tomllib
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+from .errors import SapsInputError
+from .io import atomic_write_json
+
+STUDIES = Path(__file__).resolve().parent.parent / "studies"
+PAPER_SPEEDS = {"fig4": (157, 173, 212, 230)}
+#: the paper's published numbers (§3.1.1, §5.1, Table 1, Fig. 15)
+PAPER = {
+    "modes_hz": (8.0, 8.8, 10.9, 11.8),
+    "resonance_kmh": (157, 173, 212, 230),
+    "nmvz_change": {"Q1": (-68, -74), "Q2": (-75, -76)},          # front, centre, %
+    "band_8_16_centre": {"q": -71, "ttheta": -72},
+    "table1": {  # 1-8 Hz then 8-16 Hz (our reading of the garbled row), %
+        "centre": {"cz": (-71, 39), "ctheta": (32, 43), "q": (13, -71), "tz": (-32, 86),
+                   "ttheta": (7, -72), "Q1": (-65, -78), "Q2": (-59, -80)},
+        "rear": {"cz": (0, 24), "ctheta": (-24, 35), "q": (13, -37), "tz": (-17, 79),
+                 "ttheta": (19, -69), "Q1": (-35, -72), "Q2": (-38, -79)}},
+    "peak_force_n": 5000.0,
+}
+
+
+def load_studies(folder: Path = STUDIES) -> dict:
+    out = {}
+    for f in sorted(folder.glob("fig*.toml")):
+        try:
+            cfg = tomllib.loads(f.read_text())
+        except tomllib.TOMLDecodeError as exc:
+            raise SapsInputError(f"not a valid TOML file: {exc}", source=str(f)) from None
+        for key in ("title", "kind", "speeds", "controllers"):
+            if key not in cfg:
+                raise SapsInputError(f"key '{key}' is missing", source=str(f), key=key)
+        out[f.stem] = cfg
+    if not out:
+        raise SapsInputError("no study configs (fig*.toml)", source=str(folder))
+    return out
+
+
+def _speeds(spec, sweep_speeds):
+    if isinstance(spec, str):
+        a, b, step = (float(v) for v in spec.split(":"))
+        return list(np.arange(a, b + 1e-9, step))
+    return [float(v) for v in spec]
+
+
+def paper_cases(studies: dict, plant: str, duration: float, seeds, track: str, dt: float):
+    """The union of every study's cases (a list of saps.sweep.Case)."""
+    from .sweep import Case
+    cases = {}
+    for name, cfg in studies.items():
+        plants = [plant if p == "main" else p for p in cfg.get("plants", [cfg.get("plant", "main")])]
+        study_seeds = seeds if cfg.get("seeds") == "all" else seeds[:1]
+        for pl in plants:
+            for v in _speeds(cfg["speeds"], None):
+                for c in cfg["controllers"]:
+                    dms = [None] if c == "passive" else cfg.get("design_models", ["coupling"])
+                    for dm in dms:
+                        for s in study_seeds:
+                            case = Case(model=pl, controller=c, speed_kmh=float(v), seed=int(s),
+                                        duration=duration, design_model=dm, track=track, dt=dt)
+                            cases[case] = None
+    return list(cases)
+
+
+def run_paper(out: Path, *, plant: str = "detailed", duration: float = 60.0, seeds=(1, 2, 3),
+              track: str | None = None, dt: float = 1e-3, jobs=None, scheduler=None,
+              vehicle=None, progress: bool = True, studies: dict | None = None) -> dict:
+    """Run (or resume) every case of the paper study into ``out/store``."""
+    from .params import load_vehicle
+    from .sweep import run_sweep
+    from .track import DEFAULT_TRACK
+    out = Path(out)
+    studies = studies or load_studies()
+    params = load_vehicle(vehicle)
+    cases = paper_cases(studies, plant, duration, list(seeds), track or DEFAULT_TRACK, dt)
+    summary = run_sweep(cases, out / "store", vehicle=vehicle, jobs=jobs, scheduler=scheduler,
+                        progress=progress, description={"study": "paper", "plant": plant})
+    extras = {}
+    modes_file = out / "modes.json"
+    if not modes_file.exists():
+        extras["modes"] = _modes_json(params, plant)
+        atomic_write_json(modes_file, extras["modes"])
+    cal_file = out / "calibration.json"
+    if plant == "detailed" and not cal_file.exists():
+        from .detailed.calibration import calibrate_beam
+        r = calibrate_beam(params, duration=min(duration, 60.0))
+        atomic_write_json(cal_file, {**r.to_json(), "t": r.t[::4], "fe": {k: v[::4] for k, v in r.fe.items()},
+                                     "beam": {k: v[::4] for k, v in r.beam.items()}})
+    atomic_write_json(out / "paper.json", {"plant": plant, "duration_s": duration,
+                                           "seeds": list(seeds), "studies": studies,
+                                           "sweep": summary.to_json()})
+    return {"sweep": summary, "n_cases": len(cases)}
+
+
+def _modes_json(params, plant):
+    from .modal import reduced_modes
+    from .reduced import build_reduced
+    out = {m: [x.to_json() for x in reduced_modes(build_reduced(params, m))]
+           for m in ("classic", "coupling")}
+    if plant == "detailed":
+        from .detailed.linear import detailed_modes
+        out["detailed"] = [m.to_json() for m in detailed_modes(params, fmax=20.0)
+                           if m.damping_ratio < 1.0]
+    return out
+
+
+# ---------------------------------------------------------------- report
+def _index(store_dir: Path):
+    from .store import ResultStore
+    st = ResultStore(store_dir, create=False)
+    recs = {}
+    for p in sorted((Path(store_dir) / "cases").glob("*.json")):
+        try:
+            r = json.loads(p.read_text())
+        except (OSError, ValueError):
+            continue
+        if r.get("status") != "ok":
+            continue
+        c = r["case"]
+        key = (c["model"], c["controller"], c.get("design_model"), float(c["speed_kmh"]), int(c["seed"]))
+        recs[key] = (r, st, r["id"])
+    return recs
+
+
+def build_report(run_dir: Path, out: Path, vehicle=None) -> Path:
+    """The HTML report of a paper run (figures, tables, paper vs saps, assumptions)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from .params import load_vehicle
+    from .plots import plot_over_speed, plot_psds
+    from .report import Comparison, HtmlReport, vehicle_assumptions
+    run_dir = Path(run_dir)
+    meta_file = run_dir / "paper.json"
+    if not meta_file.exists():
+        raise SapsInputError("not a paper run folder (no paper.json)", source=str(run_dir),
+                             allowed="the --out folder of `saps paper`")
+    meta = json.loads(meta_file.read_text())
+    plant, studies = meta["plant"], meta["studies"]
+    recs = _index(run_dir / "store")
+    params = load_vehicle(vehicle)
+    seeds = meta["seeds"]
+
+    def get(model, ctrl, v, seed=None, dm="coupling"):
+        dm = None if ctrl == "passive" else dm
+        return recs.get((model, ctrl, dm, float(v), int(seed if seed is not None else seeds[0])))
+
+    def psd(rec, pos):
+        r, st, cid = rec
+        a = st.load_arrays(cid)
+        return a["f"], a[f"S_{pos}"]
+
+    rep = HtmlReport(f"saps: SAPS paper study ({plant} plant)",
+                     f"vehicle {params.source}, {meta['duration_s']:g} s per case, seeds {seeds}")
+    rep.section("Model and parameters",
+                "Reduced models: 7-DOF classic and 7-DOF-Coupling (Eqs. 5-14, 18, corrections of "
+                "docs/conventions.md). Plant of the study: " + plant + ". Semi-active dampers: Eq. 2 "
+                "with the lag of Eq. 3 (T_r = 10 ms), two per wheelset; LQG designed on the "
+                "7-DOF-Coupling model unless stated; controller at 1 kHz.")
+    comps = []
+    # Fig. 3 / modes
+    modes_file = run_dir / "modes.json"
+    if modes_file.exists():
+        modes = json.loads(modes_file.read_text())
+        for model, ms in modes.items():
+            rows = [[f"{m['frequency_hz']:.2f}", f"{m['damping_ratio']:.3f}", m["label"]]
+                    for m in ms if m["frequency_hz"] <= 20]
+            rep.table(["f [Hz]", "zeta", "label"], rows, f"Modes of the {model} model, 0-20 Hz",
+                      left_columns=0)
+        det = modes.get(plant if plant == "detailed" else "coupling", [])
+        bend = [m for m in det if m["participation"].get("carbody_bending", 0) >= 0.1
+                and 6 <= m["frequency_hz"] <= 14]
+        for k, fp in enumerate(PAPER["modes_hz"]):
+            best = min(bend, key=lambda m: abs(m["frequency_hz"] - fp)) if bend else None
+            comps.append(Comparison(f"coupled bending mode {k + 1}", fp,
+                                    best["frequency_hz"] if best else None, "Hz", 0.03, True,
+                                    best["label"] if best else "no mode with >= 10 % bending"))
+    # Fig. 4
+    for name, cfg in studies.items():
+        kind = cfg["kind"]
+        speeds = _speeds(cfg["speeds"], None)
+        if kind in ("psd", "psd_and_table1", "multi_mode"):
+            for pos in ("front", "centre"):
+                curves = []
+                if cfg.get("curves") == "speed":
+                    for v in speeds:
+                        r = get(plant, "passive", v)
+                        if r:
+                            curves.append((f"{v:g} km/h", *psd(r, pos)))
+                elif cfg.get("curves") == "plant":
+                    for pl in [plant if p == "main" else p for p in cfg["plants"]]:
+                        r = get(pl, "passive", speeds[0])
+                        if r:
+                            curves.append((pl, *psd(r, pos)))
+                else:
+                    for c in cfg["controllers"]:
+                        r = get(plant, c, speeds[0])
+                        if r:
+                            curves.append((c, *psd(r, pos)))
+                if curves:
+                    rep.figure(plot_psds(curves, f"{cfg['title']} — car-body {pos}"),
+                               f"{cfg['title']}: {pos}")
+        if kind == "psd_and_table1":
+            rows = []
+            for c in cfg["controllers"][1:]:
+                row = [c]
+                for pos in ("front", "centre", "rear"):
+                    r, r0 = get(plant, c, 230), get(plant, "passive", 230)
+                    for k, band in enumerate(("1-8", "8-16")):
+                        if r and r0:
+                            ch = 100 * (r[0]["metrics"]["band_rms"][pos][band]
+                                        / r0[0]["metrics"]["band_rms"][pos][band] - 1)
+                            ref = PAPER["table1"].get(pos, {}).get(c)
+                            row.append(f"{ch:+.0f}%" + (f" ({ref[k]:+d}%)" if ref else ""))
+                            if ref and pos == "centre" and band == "8-16" and c in ("q", "ttheta"):
+                                comps.append(Comparison(f"Table 1 {c} centre 8-16 Hz", ref[k], ch,
+                                                        "%", 15.0))
+                        else:
+                            row.append("–")
+                rows.append(row)
+            rep.table(["controller", "front 1-8", "front 8-16", "centre 1-8", "centre 8-16",
+                       "rear 1-8", "rear 8-16"], rows,
+                      "Table 1: band-RMS change vs passive at 230 km/h, saps (paper)")
+        if kind == "multi_mode":
+            r0 = get(plant, "passive", 230)
+            for c in ("Q1", "Q2", "Q1-tuned", "Q2-tuned"):
+                r = get(plant, c, 230)
+                if not (r and r0):
+                    continue
+                ch = [100 * (r[0]["metrics"]["nmvz"][pos] / r0[0]["metrics"]["nmvz"][pos] - 1)
+                      for pos in ("front", "centre")]
+                ref = PAPER["nmvz_change"].get(c.replace("-tuned", ""))
+                for pos, val, rv in zip(("front", "centre"), ch, ref):
+                    comps.append(Comparison(f"N_MVz change {c} {pos}", rv, val, "%", 10.0,
+                                            note="paper weights" if "tuned" not in c else "tuned weights"))
+                peak = r[0]["dampers"]["max_force_overall_n"]
+                comps.append(Comparison(f"peak damper force {c}", PAPER["peak_force_n"], peak, "N",
+                                        PAPER["peak_force_n"], note="paper: below 5 kN"))
+            # Fig. 12 / 13: time windows
+            fig, axes = plt.subplots(2, 1, figsize=(9, 6))
+            for c in ("passive", "Q1", "Q2", "Q2-tuned"):
+                r = get(plant, c, 230)
+                if not r:
+                    continue
+                a = r[1].load_arrays(r[2])
+                t = a["window_t"]
+                sel = t <= t[0] + 2.0
+                axes[0].plot(t[sel], a["window_a_centre"][sel], label=c, lw=1)
+                if "window_damper_force" in a:
+                    axes[1].plot(t[sel], a["window_damper_force"][0][sel] / 1e3, label=c, lw=1)
+            axes[0].set_ylabel("centre acceleration [m/s²]")
+            axes[1].set_ylabel("damper 1 force [kN]")
+            axes[1].set_xlabel("time [s]")
+            for ax in axes:
+                ax.grid(alpha=0.3)
+                ax.legend(fontsize=8)
+            rep.figure(fig, "Figs. 12-13: car-body centre acceleration and damper force, 230 km/h")
+        if kind == "nmvz_speed":
+            for pos in ("front", "centre"):
+                ref = [r[0]["metrics"]["nmvz"][pos] for s in seeds if (r := get(plant, "passive", 230, s))]
+                if not ref:
+                    continue
+                norm = float(np.mean(ref))
+                series, spread = {}, {}
+                for c in cfg["controllers"]:
+                    vals = np.array([[r[0]["metrics"]["nmvz"][pos] / norm if (r := get(plant, c, v, s))
+                                      else np.nan for s in seeds] for v in speeds])
+                    series[c] = np.nanmean(vals, axis=1)
+                    spread[c] = (np.nanmin(vals, axis=1), np.nanmax(vals, axis=1))
+                rep.figure(plot_over_speed(speeds, series, f"N_MVz {pos}, normalised by passive at 230 km/h",
+                                           "N_MVz / N_MVz(passive, 230 km/h)", spread=spread),
+                           f"Fig. 15: N_MVz at the car-body {pos} over speed (mean and range over seeds)")
+                worse = [f"{v:g}" for k, v in enumerate(speeds)
+                         for c in cfg["controllers"][1:] if series[c][k] >= series["passive"][k]]
+                if worse:
+                    rep.paragraph(f"At the {pos}, SAPS does not improve N_MVz at: "
+                                  + ", ".join(sorted(set(worse), key=float)) + " km/h.")
+                if pos == "centre":
+                    peak_v = speeds[int(np.nanargmax(series["passive"]))]
+                    comps.append(Comparison("passive N_MVz peak speed (centre)", 230.0, peak_v, "km/h", 10.0))
+        if kind == "psd_design_model":
+            for v in speeds:
+                curves = []
+                for c, dm in (("passive", None), ("Q1", "coupling"), ("Q1", "classic")):
+                    r = get(plant, c, v, dm=dm or "coupling")
+                    if r:
+                        curves.append((c if dm is None else f"Q1 on {dm}", *psd(r, "centre")))
+                if curves:
+                    rep.figure(plot_psds(curves, f"Fig. 16: {v:g} km/h, centre"),
+                               f"Fig. 16: Q1 designed on the classic vs coupling model, {v:g} km/h")
+    cal = run_dir / "calibration.json"
+    if cal.exists():
+        c = json.loads(cal.read_text())
+        rep.section("Beam calibration (Sec. 3.2.2, Fig. 7)",
+                    f"xi_1 = {c['xi1']:.4f}, H_cb = {c['neutral_axis_height']:.3f} m; fit: "
+                    + ", ".join(f"{k} NRMSE {v['nrmse']:.2f}" for k, v in c["fit"].items()))
+        comps.append(Comparison("calibrated H_cb", 1.6, c["neutral_axis_height"], "m", 0.2))
+        comps.append(Comparison("calibrated xi_1", 0.03, c["xi1"], "", 0.01))
+    rep.section("saps beside the paper")
+    rep.comparisons(comps)
+    rep.section("Assumptions that differ from the paper",
+                "Every value of the vehicle file that is not from the paper ([S]), with the reason "
+                "written beside it; the corrections of the paper's equations are in docs/conventions.md.")
+    rows = [[a["key"], a["value"], a["status"], a["reason"]] for a in vehicle_assumptions(params.source)
+            if not a["status"].startswith("S")]
+    rep.table(["key", "value", "status", "reason"], rows, "Assumed and external values", left_columns=4)
+    rep.bullets(["Eq. 9: displacements in the stiffness terms; F_sz,2 uses Zt2; Y' in the link terms; K_t.",
+                 "Eq. 4 with omega = 2 pi f.", "Eq. 18: last entry Lw theta_t2'.",
+                 "Track: Chinese ballastless spectrum plus a 5.45 m slab component (a1 = 0.1 mm, "
+                 "sine harmonics), not the paper's measured profile.",
+                 "Table A.1 is missing: the vehicle is the reconstructed set of parameters.md."])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return rep.write(out)

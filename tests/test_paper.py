@@ -1,0 +1,46 @@
+"""The paper study pipeline on a small subset: run into a store, then the HTML report."""
+
+from html.parser import HTMLParser
+
+from saps.paper import build_report, load_studies, paper_cases, run_paper
+
+
+class _Tags(HTMLParser):
+    def __init__(self):
+        super().__init__()
+        self.n = {}
+
+    def handle_starttag(self, tag, attrs):
+        self.n[tag] = self.n.get(tag, 0) + 1
+
+
+def test_study_configs_cover_the_papers_figures():
+    st = load_studies()
+    kinds = {cfg["kind"] for cfg in st.values()}
+    assert {"psd", "psd_and_table1", "multi_mode", "nmvz_speed", "psd_design_model"} <= kinds
+    cases = paper_cases(st, "detailed", 60.0, [1, 2, 3], "chinese-ballastless+slab", 1e-3)
+    speeds = {c.speed_kmh for c in cases if c.controller == "passive" and c.model == "detailed"}
+    assert {157.0, 173.0, 212.0, 230.0, 150.0, 350.0} <= speeds
+    assert any(c.design_model == "classic" for c in cases)
+    assert {c.model for c in cases} == {"detailed", "coupling", "classic"}
+
+
+def test_small_paper_run_and_report(tmp_path):
+    st = load_studies()
+    sub = {"fig10_one_at_a_time": {**st["fig10_one_at_a_time"], "controllers": ["passive", "q"]},
+           "fig15_speed_sweep": {**st["fig15_speed_sweep"], "speeds": [200, 230],
+                                 "controllers": ["passive", "Q2-tuned"]}}
+    r = run_paper(tmp_path, plant="coupling", duration=6.0, seeds=(1, 2), studies=sub,
+                  progress=False, jobs=1)
+    # fig10: passive, q at 230 (seed 1); fig15: 2 speeds x 2 controllers x 2 seeds; one shared
+    assert r["sweep"].failed == 0 and r["n_cases"] == 9
+    html = build_report(tmp_path, tmp_path / "report.html")
+    p = _Tags()
+    p.feed(html.read_text())
+    assert p.n.get("figure", 0) >= 4 and p.n.get("table", 0) >= 4
+    text = html.read_text()
+    assert "Table 1" in text and "within tolerance" in text and "Assumed and external values" in text
+    # a second run resumes: nothing is recomputed
+    r2 = run_paper(tmp_path, plant="coupling", duration=6.0, seeds=(1, 2), studies=sub,
+                   progress=False, jobs=1)
+    assert r2["sweep"].ran == 0 and r2["sweep"].skipped == r["n_cases"]
