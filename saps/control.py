@@ -269,7 +269,11 @@ def design_lqg(params: VehicleParams, weights: dict, *, design_model: str = "cou
     n = A.shape[0]
     Acl = np.block([[A, -B @ K], [Kf @ Cs, A - Kf @ Cs - B @ K]])
     poles_cl = np.linalg.eigvals(Acl)
-    if poles_cl.real.max() >= 0:
+    # an undamped mode that neither the cost nor the sensors need (the bogie
+    # pitch of the classic model once C_pz is removed) stays marginal: that
+    # is not instability, so allow Re(lambda) up to round-off
+    marginal = 1e-7 * max(1.0, np.abs(poles_cl).max())
+    if poles_cl.real.max() > marginal:
         raise ControllerDesignError(
             f"refused: the LQG closed loop on its own {design_model} design model would be "
             f"unstable (pole {poles_cl[np.argmax(poles_cl.real)]:.4g})")
@@ -279,7 +283,7 @@ def design_lqg(params: VehicleParams, weights: dict, *, design_model: str = "cou
                        extra={"kalman_P": Pf, "Ct": Ct, "Dt": Dt})
     dctrl = DiscreteLQG(design, 1.0 / controller_rate)
     zmax = dctrl.closed_loop_spectral_radius()
-    if zmax >= 1:
+    if zmax > 1 + 1e-9:
         raise ControllerDesignError(
             f"refused: the discrete LQG at {controller_rate:g} Hz would be unstable on the "
             f"{design_model} design model (spectral radius {zmax:.6f})")

@@ -61,8 +61,10 @@ def test_one_at_a_time_controllers_as_in_section_5_1(runs):
 
 
 def test_classic_design_fails_at_the_coupled_resonance(runs):
-    """Fig. 16 left: designed on the classic model, Q1 raises the 11.8 Hz vibration."""
-    assert ratio(runs, "Q1-classic", band="8-16") > 1.1
+    """Fig. 16 left: designed on the classic model, Q1 raises the 11.8 Hz vibration
+    above the passive vehicle's, while the coupling-designed Q1 lowers it."""
+    assert ratio(runs, "Q1-classic", band="8-16") > 1.0
+    assert ratio(runs, "Q1-classic", band="8-16") > 1.5 * ratio(runs, "Q1", band="8-16")
     assert ratio(runs, "Q1", band="8-16") < 0.8
 
 

@@ -29,6 +29,14 @@ def params():
 
 
 @pytest.fixture(scope="module")
+def ref_params():
+    """The reference set: the cross-check also compares with its independent
+    7-DOF reference frequencies (the default vehicle is tuned for issue 4)."""
+    from saps.params import REFERENCE_VEHICLE
+    return load_vehicle(REFERENCE_VEHICLE)
+
+
+@pytest.fixture(scope="module")
 def carbody(params):
     """The car-body FE modes (from the cache) if the FE module is usable,
     otherwise the Euler-beam stand-in with the converter mass taken out."""
@@ -81,8 +89,9 @@ def _reduced_modes(params, damped):
 
 
 @pytest.mark.parametrize("damped", [False, True])
-def test_cross_check_7dof_coupling(params, damped):
+def test_cross_check_7dof_coupling(ref_params, damped):
     """Beam car-body + CROSS_CHECK_OPTIONS reproduces the 7-DOF-Coupling model."""
+    params = ref_params
     ref = _reduced_modes(params, damped)
     m = dv.build_detailed(params, dv.beam_carbody(params), speed=V230, **dv.CROSS_CHECK_OPTIONS)
     got = detailed_modes(m, damped=damped, fmax=30.0)

@@ -3,22 +3,24 @@ r"""Finite-element model of the car-body structure and its modes.
 The paper's FMBS car-body (§3.1) is a modal synthesis of a 3D FE model with
 a cut-off near 30 Hz.  This module builds such a model without an external
 mesher: a hollow, shell-like body (floor, side walls with windows and doors,
-roof, end walls) with the underframe (sole bars, longitudinal and cross
-beams, bolsters) at its real heights and stiff brackets down to the
-suspension mounts, meshed with hexahedra of :mod:`saps.detailed.fe` (hex8
-with incompatible modes, 3 DOF per node, one element through each wall).
-Walls are equivalent homogeneous layers of extruded aluminium double-skin
-panels; non-structural mass is smeared as extra density so that the bare
-car-body mass is exactly ``carbody.mass - converter.mass``.
+flat roof with transverse ribs, end walls, vestibule partitions) with the
+underframe (sole bars, longitudinal and cross beams, end beams, bolsters) at
+its real heights and stiff brackets down to the suspension mounts, meshed
+with hexahedra of :mod:`saps.detailed.fe` (hex8 with incompatible modes, 3
+DOF per node, one element through each wall).  Walls are equivalent
+homogeneous layers of extruded aluminium double-skin panels; non-structural
+mass is smeared as extra density so that the bare car-body mass is exactly
+``carbody.mass - converter.mass``.  Geometry and materials:
+``models/carbody_fe.toml``.
 
 ::
 
-          z ^        roof (z = roof_top)
+          z ^        roof (z = roof_top), ribs under it
             |  +---------------------------------------------------+
-            |  |  []  []  []  []  []  []  []  []  []  []    | door |  side wall, windows
-            |  |                                                   |
+            |  | door |  []  []  []  []  []  []  []  []  []  [] | door |  side walls
+            |  |      |                                        |      |  partitions
      floor  |  +===================================================+  floor + sole bars
-            |     |bolster|   ==== converter ====    |bolster|        longitudinal beams
+            |     |bolster|   ==== converter ====    |bolster|        beams under the floor
             |     |  |  |                              |  |  |        brackets to the
             |     T  Y  S                              T  Y  S        traction link (T), yaw
          0 -+-----+-----------------------+------------+---------> x  damper (Y), air spring (S)
@@ -43,7 +45,13 @@ else here is internal and may change:
   mass, cg, inertia, fem``
 - :class:`CarbodyModes` fields ``fem, frequencies, modes, classification,
   neutral_axis_height, mounts, mount_patches, mass, cg, inertia, method,
-  converter, from_cache``
+  converter, from_cache, info``, property ``nodes`` and method
+  ``first(kind)`` (e.g. ``first("vertical bending")``); ``classification``
+  is a list of :class:`ModeInfo` (``index, frequency, label, kind,
+  fractions, participation, symmetry, region``).
+- Free-free modes exclude the 6 rigid-body modes (as ObjectFFRFreducedOrder
+  needs), are M-orthonormal and signed so that vertical bending modes lift
+  the front end (Y(x) of Eq. 6 with q > 0).
 - :data:`MOUNT_NAMES`: ``secondary_1/2`` (air-spring seats, [left, right]),
   ``traction_1/2`` (one node), ``yaw_1/2`` ([left, right]), ``converter``
   (4 hangers: front-left, front-right, rear-left, rear-right),
@@ -87,11 +95,17 @@ from ..errors import SapsInputError
 from ..params import VehicleParams
 from . import fe as _fe
 
+__all__ = ["CarbodyConfig", "CarbodyFE", "CarbodyModes", "ModeInfo", "MOUNT_NAMES",
+           "INTERFACE_MOUNTS", "CACHE_VERSION", "DEFAULT_CARBODY_CONFIG", "load_carbody_config",
+           "carbody_config_from_dict", "build_carbody_fe", "carbody_modes", "carbody_from_abaqus",
+           "solve_modes", "classify_modes", "nodal_masses", "section_properties",
+           "neutral_axis_from_mode", "neutral_axis_from_mounts", "default_cache_dir"]
+
 #: default car-body FE file shipped with saps
 DEFAULT_CARBODY_CONFIG = Path(__file__).resolve().parents[2] / "models" / "carbody_fe.toml"
 
 #: bump when the mesh, the element or the cached content changes
-CACHE_VERSION = "carbody-1"
+CACHE_VERSION = "carbody-2"
 
 #: names of the mount node sets, see the module docstring
 MOUNT_NAMES = ("secondary_1", "secondary_2", "traction_1", "traction_2", "yaw_1", "yaw_2",
@@ -106,8 +120,8 @@ INTERFACE_MOUNTS = ("secondary_1", "secondary_2", "traction_1", "traction_2",
 CB_INTERFACE_FACTOR = 1.5
 
 #: element groups of the box mesh
-GROUPS = ("floor", "roof", "side_walls", "end_walls", "partitions", "sole_bars", "longitudinal_beams",
-          "cross_beams", "end_beams", "bolsters", "brackets")
+GROUPS = ("floor", "roof", "roof_ribs", "side_walls", "end_walls", "partitions", "sole_bars",
+          "longitudinal_beams", "cross_beams", "end_beams", "bolsters", "brackets")
 _G = {name: i for i, name in enumerate(GROUPS)}
 #: groups that carry longitudinal bending stress (section properties)
 LONGITUDINAL_GROUPS = ("floor", "roof", "side_walls", "sole_bars", "longitudinal_beams")
@@ -184,6 +198,12 @@ class CrossBeams(Material):
     height: Thick
 
 
+class RoofRibs(Material):
+    x_positions: list[float]
+    width: Thick
+    height: Thick             # below the roof
+
+
 class EndBeams(Material):
     width: Thick
     height: Thick
@@ -254,6 +274,7 @@ class CarbodyConfig(_Cfg):
     sole_bars: SoleBars
     longitudinal_beams: LongitudinalBeams
     cross_beams: CrossBeams
+    roof_ribs: RoofRibs
     end_beams: EndBeams
     bolsters: Bolsters
     brackets: Brackets
@@ -304,7 +325,8 @@ class CarbodyConfig(_Cfg):
             (s.mounts.yaw_y + s.brackets.size / 2 <= hw, "mounts.yaw_y", s.mounts.yaw_y,
              f"<= shell.width/2 - brackets.size/2 = {hw - s.brackets.size / 2:g} m"),
             (s.mounts.converter_y < hw - s.sole_bars.width, "mounts.converter_y",
-             s.mounts.converter_y, f"< shell.width/2 - sole_bars.width = {hw - s.sole_bars.width:g} m"),
+             s.mounts.converter_y,
+             f"< shell.width/2 - sole_bars.width = {hw - s.sole_bars.width:g} m"),
             (s.mesh.section_size <= min(s.shell.width, inner_h) / 4, "mesh.section_size",
              s.mesh.section_size, f"<= min(shell.width, interior height)/4 = "
              f"{min(s.shell.width, inner_h) / 4:g} m (at least 4 elements across the section)"),
@@ -314,6 +336,15 @@ class CarbodyConfig(_Cfg):
                            "longitudinal_beams.y_positions", y,
                            f"|y| + width/2 < shell.width/2 - sole_bars.width = "
                            f"{hw - s.sole_bars.width:g} m"))
+        checks.append((s.roof_ribs.height < inner_h / 4, "roof_ribs.height", s.roof_ribs.height,
+                       f"< interior height/4 = {inner_h / 4:g} m"))
+        pa = s.partitions
+        checks.append((pa.passage_height < inner_h, "partitions.passage_height",
+                       pa.passage_height, f"< {inner_h:g} m (below the roof)"))
+        checks.append((pa.passage_width < s.shell.width - 2 * s.side_walls.thickness,
+                       "partitions.passage_width", pa.passage_width,
+                       f"< {s.shell.width - 2 * s.side_walls.thickness:g} m "
+                       "(inside the side walls)"))
         for ok, key, value, allowed in checks:
             if not ok:
                 raise ValueError(f"@{key}@{value!r}@{allowed}")
@@ -332,7 +363,8 @@ def _config_errors(err: ValidationError, source: str) -> SapsInputError:
         elif e["type"] == "missing":
             text = f"{source}: key '{key}' is missing; it is required"
         elif e["type"] == "extra_forbidden":
-            text = f"{source}: key '{key}' is not known (value {value!r}); see models/carbody_fe.toml"
+            text = (f"{source}: key '{key}' is not known (value {value!r}); "
+                    "see models/carbody_fe.toml")
         else:
             text = f"{source}: key '{key}': value {value!r}: {msg}"
         lines.append(text)
@@ -477,7 +509,8 @@ def _layout(params: VehicleParams, cfg: CarbodyConfig) -> dict:
                              allowed=f"< floor bottom = {z_fb:g} m ({cfg.source})")
     if not cfg.mounts.converter_x + cfg.mounts.patch_radius < Lt - cfg.bolsters.width / 2:
         raise _err(cfg, "mounts.converter_x", cfg.mounts.converter_x,
-                   f"< {Lt - cfg.bolsters.width / 2 - cfg.mounts.patch_radius:g} m (between the bolsters)")
+                   f"< {Lt - cfg.bolsters.width / 2 - cfg.mounts.patch_radius:g} m "
+                   "(between the bolsters)")
     if cfg.mesh.longitudinal_size > L / 10:
         raise _err(cfg, "mesh.longitudinal_size", cfg.mesh.longitudinal_size,
                    f"<= carbody.length/10 = {L / 10:g} m (at least 10 elements along the body)",
@@ -490,10 +523,18 @@ def _layout(params: VehicleParams, cfg: CarbodyConfig) -> dict:
                        f"windows spanning < carbody.length = {L:g} m (now {2 * half:g} m)")
     for xc in cfg.doors.centres:
         if abs(xc) + cfg.doors.width / 2 >= L / 2 - cfg.end_walls.thickness:
-            raise _err(cfg, "doors.centres", xc, f"|X| + width/2 < {L / 2 - cfg.end_walls.thickness:g} m")
-    for xc in cfg.cross_beams.x_positions:
-        if abs(xc) + cfg.cross_beams.width / 2 >= L / 2:
-            raise _err(cfg, "cross_beams.x_positions", xc, f"|X| + width/2 < {L / 2:g} m")
+            raise _err(cfg, "doors.centres", xc,
+                       f"|X| + width/2 < {L / 2 - cfg.end_walls.thickness:g} m")
+    for xc in cfg.partitions.x_positions:
+        if abs(xc) + cfg.partitions.thickness / 2 >= L / 2 - cfg.end_walls.thickness:
+            raise _err(cfg, "partitions.x_positions", xc,
+                       f"|X| + thickness/2 < {L / 2 - cfg.end_walls.thickness:g} m")
+    for sec in ("cross_beams", "roof_ribs"):
+        part = getattr(cfg, sec)
+        for xc in part.x_positions:
+            if abs(xc) + part.width / 2 >= L / 2 - cfg.end_walls.thickness:
+                raise _err(cfg, f"{sec}.x_positions", xc,
+                           f"|X| + width/2 < {L / 2 - cfg.end_walls.thickness:g} m")
     return lay
 
 
@@ -546,6 +587,12 @@ def _mesh_operations(params, cfg, lay):
     # shell
     add((-L / 2, L / 2, -hw, hw, z_fb, z_ft), "floor")
     add((-L / 2, L / 2, -hw, hw, z_rb, z_rt), "roof")
+    rr = cfg.roof_ribs
+    for xc in rr.x_positions:
+        add((xc - rr.width / 2, xc + rr.width / 2, -hw, hw, z_rb - rr.height, z_rb), "roof_ribs")
+        X += [xc - rr.width / 2, xc + rr.width / 2]
+    if rr.x_positions:
+        Z += [z_rb - rr.height]
     for sy in (1, -1):
         y0, y1 = sorted((sy * hw, sy * (hw - tw)))
         add((-L / 2, L / 2, y0, y1, z_ft, z_rt), "side_walls")
@@ -812,7 +859,9 @@ def solve_modes(K, M, n_modes=None, f_max=30.0, n_rigid=6, shift_hz=1.0):
     N = K.shape[0]
     shift = -(2 * np.pi * shift_hz) ** 2
     op = _factor(K, M, shift)
-    k = (n_modes if n_modes is not None else 24) + n_rigid
+    # each restart of ARPACK costs as much as the first run; 12 flexible modes
+    # cover the default car-body up to 30 Hz (10-11 modes)
+    k = (n_modes if n_modes is not None else 12) + n_rigid
     while True:
         k = min(k, N - 2)
         ncv = min(N - 1, max(3 * k, 30))
@@ -845,8 +894,10 @@ class ModeInfo:
         [Hz]
     label : str
         ``"vertical bending 1"``, ``"torsion 1"``, ``"lateral bending 1"``,
-        ``"breathing"``, ``"local"``, ``"longitudinal"`` (orders count the
-        nodal points of the section motion along x).
+        ``"breathing"``, ``"breathing (racking)"`` (a y-antisymmetric
+        distortion: the roof sways against the floor), ``"local (roof)"``,
+        ``"longitudinal"`` (orders count the nodal points of the section motion
+        along x).
     kind : str
         The label without the order.
     fractions : dict
@@ -859,7 +910,9 @@ class ModeInfo:
         nodal kinetic energy, 1 = uniform): small for local modes.
     symmetry : str
         ``"symmetric"`` or ``"antisymmetric"`` about X = 0 for beam-like
-        modes (of the dominant section motion), else ``""``.
+        modes (of the dominant section motion); ``"y-symmetric"`` or
+        ``"y-antisymmetric"`` (about y = 0) for breathing modes of a
+        mirror-symmetric mesh; else ``""``.
     region : str
         The part holding most of the kinetic energy (e.g. ``"roof"``), when
         the model has named parts.
@@ -914,6 +967,23 @@ def _section_fit(nodes, w, idx, U):
     b = np.einsum("k,kia,kim->am", ww, G, U)
     P = np.linalg.lstsq(A, b, rcond=1e-10)[0]
     return c, P, G
+
+
+def _mirror_pairs(nodes, tol=1e-6):
+    """Index pairs (i, j) of nodes mirrored about the plane y = 0, or None if
+    the mesh is not mirror-symmetric."""
+    n = nodes.shape[0]
+    key = np.round(nodes / tol).astype(np.int64)
+    _, inv = np.unique(np.vstack([key, key * np.array([1, -1, 1])]), axis=0,
+                       return_inverse=True)
+    inv = inv.ravel()
+    lookup = np.full(inv.max() + 1, -1)
+    lookup[inv[:n]] = np.arange(n)
+    j = lookup[inv[n:]]
+    hit = j >= 0
+    if hit.mean() < 0.99:
+        return None
+    return np.flatnonzero(hit), j[hit]
 
 
 def _sign_changes(v, rel=0.05):
@@ -975,6 +1045,7 @@ def classify_modes(nodes, modes, M=None, masses=None, frequencies=None, exclude=
             e[name] += (ww * (part ** 2).sum(1)).sum(0)
         e["distortion"] += (ww * ((U[idx] - rigid) ** 2).sum(1)).sum(0)
         prof["tz"][s], prof["ty"][s], prof["rx"][s], prof["tx"][s] = P[2], P[1], P[3], P[0]
+    mirror = _mirror_pairs(nodes)
     en = w[:, None] * (U ** 2).sum(1)                 # nodal kinetic energy (n, m)
     pr = en.sum(0) ** 2 / (n * (en ** 2).sum(0) + 1e-300)
     total = sum(e.values()) + 1e-300
@@ -988,6 +1059,13 @@ def classify_modes(nodes, modes, M=None, masses=None, frequencies=None, exclude=
         if kind == "distortion":
             kind = "local" if pr[j] < local_threshold else "breathing"
             label = kind
+            if kind == "breathing" and mirror is not None:
+                a, b = U[mirror[0], :, j], U[mirror[1], :, j] * np.array([1.0, -1.0, 1.0])
+                ww = w[mirror[0]][:, None]
+                sym = "y-symmetric" if (ww * (a - b) ** 2).sum() < (ww * (a + b) ** 2).sum() \
+                    else "y-antisymmetric"
+                if sym == "y-antisymmetric":
+                    label = "breathing (racking)"
         else:
             text, key, offset = names[kind]
             p = prof[key][:, j]
@@ -1000,7 +1078,7 @@ def classify_modes(nodes, modes, M=None, masses=None, frequencies=None, exclude=
         if regions:
             share = {r: float(en[mask, j].sum()) for r, mask in regions.items()}
             region = max(share, key=share.get)
-            if kind in ("local", "breathing") and share[region] > 0.5 * en[:, j].sum():
+            if kind == "local" and share[region] > 0.5 * en[:, j].sum():
                 label = f"{kind} ({region})"
         f = float(frequencies[j]) if frequencies is not None else float("nan")
         out.append(ModeInfo(index=j, frequency=f, label=label, kind=kind, fractions=fr,
@@ -1522,11 +1600,37 @@ def _copy_fem(fem, M):
 
 # ---------------------------------------------------------------- cache
 
+#: large arrays of a cache entry, stored as plain .npy files beside the .npz
+#: (a plain .npy reads several times faster than a member of a zip archive)
+_BIG = ("modes", "M_data", "M_indices", "K_data", "K_indices")
+
+
+def _atomic_write(path: Path, write):
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=path.suffix)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            write(fh)
+        os.chmod(tmp, 0o644)               # mkstemp makes it private; a cache may be shared
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
 def _save_cache(path: Path, out: CarbodyModes, model: CarbodyFE):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    ignore = path.parent / ".gitignore"
+    """Write one cache entry: ``carbody-KEY.npz`` (small arrays and a JSON
+    header) plus ``carbody-KEY.TOKEN.<name>.npy`` for the large arrays.  Every
+    file is written to a temporary name and moved into place with
+    ``os.replace``; the .npz, written last, names the token of its .npy files,
+    so a reader never sees a half-written or mixed entry."""
+    folder = path.parent
+    folder.mkdir(parents=True, exist_ok=True)
+    ignore = folder / ".gitignore"
     if not ignore.exists():
-        ignore.write_text("# saps car-body mode cache: never commit\n*\n")
+        _atomic_write(ignore, lambda fh: fh.write(b"# saps car-body mode cache: never commit\n*\n"))
     arrays = {"nodes": model.nodes, "elements": np.asarray(model.elements),
               "modes": out.modes, "eigenvalues": np.asarray(model.fem.eigenValues, dtype=float),
               "frequencies": out.frequencies,
@@ -1541,25 +1645,30 @@ def _save_cache(path: Path, out: CarbodyModes, model: CarbodyFE):
         arrays[f"mount__{name}"] = np.asarray(idx, dtype=np.int64)
         for i, p in enumerate(out.mount_patches.get(name, [])):
             arrays[f"patch__{name}__{i}"] = np.asarray(p, dtype=np.int64)
+    token = os.urandom(4).hex()
     meta = {"version": CACHE_VERSION, "method": out.method, "converter": out.converter,
             "mass": out.mass, "cg": out.cg.tolist(), "inertia": out.inertia.tolist(),
             "neutral_axis_height": out.neutral_axis_height,
             "classification": [m.to_json() for m in out.classification],
             "mounts": list(out.mounts), "info": out.info,
             "mode_type": out.fem.modeBasis.get("type", "NormalModes"),
-            "element_type": model.info.get("element_type", "Hex8"), "source": model.source}
+            "element_type": model.info.get("element_type", "Hex8"), "source": model.source,
+            "token": token}
+    for name in _BIG:
+        a = np.ascontiguousarray(arrays.pop(name))
+        _atomic_write(_big_path(path, token, name), lambda fh, a=a: np.save(fh, a))
     arrays["meta"] = np.array(json.dumps(meta, default=_json_default))
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".npz")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    _atomic_write(path, lambda fh: np.savez(fh, **arrays))
+    for old in folder.glob(f"{path.stem}.*.npy"):      # files of a replaced entry
+        if f".{token}." not in old.name:
+            try:
+                old.unlink()
+            except OSError:
+                pass
+
+
+def _big_path(path: Path, token: str, name: str) -> Path:
+    return path.with_name(f"{path.stem}.{token}.{name}.npy")
 
 
 def _json_default(o):
@@ -1575,28 +1684,28 @@ def _json_default(o):
 def _load_cache(path: Path) -> CarbodyModes:
     from exudyn.FEM import FEMinterface
 
-    with np.load(path, allow_pickle=False) as z:
-        meta = json.loads(str(z["meta"]))
-        if meta.get("version") != CACHE_VERSION:
-            raise ValueError("cache version")
-        nodes = z["nodes"]
-        n3 = 3 * nodes.shape[0]
-        mats = {}
-        for name in ("M", "K"):
-            mats[name] = sp.csr_matrix((z[f"{name}_data"], z[f"{name}_indices"],
-                                        z[f"{name}_indptr"]), shape=(n3, n3))
-        mounts = {m: z[f"mount__{m}"] for m in meta["mounts"]}
-        patches = {}
-        for m in meta["mounts"]:
-            lst, i = [], 0
-            while f"patch__{m}__{i}" in z.files:
-                lst.append(z[f"patch__{m}__{i}"])
-                i += 1
-            patches[m] = lst
-        modes, eig = z["modes"], z["eigenvalues"]
-        freqs = z["frequencies"]
-        fi = z["interface_frequencies"] if "interface_frequencies" in z.files else None
-        trigs, elements = z["trigs"], z["elements"]
+    with np.load(path, allow_pickle=False) as npz:
+        z = {k: npz[k] for k in npz.files}
+    meta = json.loads(str(z["meta"]))
+    if meta.get("version") != CACHE_VERSION:
+        raise ValueError("cache version")
+    for name in _BIG:
+        z[name] = np.load(_big_path(path, meta["token"], name), allow_pickle=False)
+    nodes = z["nodes"]
+    n3 = 3 * nodes.shape[0]
+    mats = {name: sp.csr_matrix((z[f"{name}_data"], z[f"{name}_indices"], z[f"{name}_indptr"]),
+                                shape=(n3, n3)) for name in ("M", "K")}
+    mounts = {m: z[f"mount__{m}"] for m in meta["mounts"]}
+    patches = {}
+    for m in meta["mounts"]:
+        lst, i = [], 0
+        while f"patch__{m}__{i}" in z:
+            lst.append(z[f"patch__{m}__{i}"])
+            i += 1
+        patches[m] = lst
+    modes, eig, freqs = z["modes"], z["eigenvalues"], z["frequencies"]
+    fi = z.get("interface_frequencies")
+    trigs, elements = z["trigs"], z["elements"]
     fem = FEMinterface()
     fem.nodes = {"Position": nodes}
     fem.elements = [{"Name": "carbody", meta.get("element_type", "Hex8"): elements}]

@@ -1,0 +1,86 @@
+"""LQG + semi-active dampers in the Exudyn pre-step hook (issue 5), short runs."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from saps import comfort
+from saps.control import design_lqg, resolve_controller
+from saps.errors import SimulationError
+from saps.params import load_vehicle
+from saps.simulate import RunSettings, simulate
+
+
+@pytest.fixture(scope="module")
+def p():
+    return load_vehicle()
+
+
+@pytest.fixture(scope="module")
+def sa_run(p):
+    from saps.detailed.closed_loop import simulate_detailed_case
+    d = design_lqg(p, resolve_controller("Q2-tuned"), name="Q2-tuned")
+    s = RunSettings(model="detailed", speed=230 / 3.6, duration=6.0, seed=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return simulate_detailed_case(p, s, design=d)
+
+
+def test_hook_forces_dissipate_energy(sa_run):
+    ch = sa_run.channels
+    F = np.array([ch[f"damper{d}_force"] for d in range(1, 9)])
+    v = np.array([ch[f"damper{d}_velocity"] for d in range(1, 9)])
+    Fd = np.array([ch[f"damper{d}_demand"] for d in range(1, 9)])
+    assert np.abs(F).max() > 100.0                      # the dampers do work
+    assert np.mean(F * v) < 0                            # net power into the dampers
+    assert np.mean(Fd * v <= 1e-9) > 0.98                # the Eq. 2 demand opposes v_P
+
+
+def test_estimator_tracks_the_true_rigid_coordinates(sa_run):
+    """The Kalman filter (designed on the 7-DOF model) against the detailed
+    model's true car-body and bogie bounce velocities."""
+    ch = sa_run.channels
+    for name in ("dZc", "dZt1", "dZt2"):
+        est, true = ch[f"est_{name}"][1000:], ch[f"true_{name}"][1000:]
+        err = np.sqrt(np.mean((est - true) ** 2)) / np.sqrt(np.mean(true**2))
+        assert err < 0.5, (name, err)
+        assert np.corrcoef(est, true)[0, 1] > 0.85, name
+
+
+def test_passive_detailed_vs_reduced_low_frequency(p):
+    """0.5-5 Hz PSDs of the floor accelerations within a factor of 2.
+
+    At the centre both reduced models agree.  At the front (car-body pitch)
+    only the classic one does: the 7-DOF-Coupling model has no car-body
+    surge, so its traction-link/yaw-damper terms add pitch stiffness (pitch
+    1.7 Hz instead of the detailed model's 1.1 Hz; parameters.md §2.4.4) and
+    its front PSD is ~3x the detailed one at 1.5-5 Hz (docs/status.md)."""
+    from saps.detailed.closed_loop import simulate_detailed_case
+    s = RunSettings(model="detailed", speed=230 / 3.6, duration=12.0, seed=3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        det = simulate_detailed_case(p, s)
+        red = {m: simulate(p, RunSettings(model=m, speed=230 / 3.6, duration=12.0, seed=3))
+               for m in ("classic", "coupling")}
+    for model, positions in (("classic", ("front", "centre")), ("coupling", ("centre",))):
+        for pos in positions:
+            f, Sd = comfort.psd(det.channels[f"a_{pos}"], det.fs, resolution=0.5)
+            _, Sr = comfort.psd(red[model].channels[f"a_{pos}"], det.fs, resolution=0.5)
+            for lo, hi in ((0.5, 1.5), (1.5, 3.0), (3.0, 5.0)):
+                band = (f >= lo) & (f < hi)
+                ratio = Sd[band].mean() / Sr[band].mean()
+                assert 0.5 <= ratio <= 2.0, (model, pos, lo, hi, ratio)
+
+
+def test_divergence_is_reported_with_time(p):
+    from saps.detailed.vehicle import build_detailed, detailed_track, simulate_detailed
+    m = build_detailed(p, speed=230 / 3.6, semi_active=True)
+
+    def bad_hook(t, model):
+        model.set_damper_forces(np.full(8, np.nan if t > 0.2 else 0.0))
+
+    with pytest.raises(SimulationError) as exc:
+        simulate_detailed(m, 0.5, track_profile=detailed_track(m, "chinese-ballastless", 0.5),
+                          step_hook=bad_hook)
+    assert exc.value.time is not None and 0.2 <= exc.value.time <= 1.1
