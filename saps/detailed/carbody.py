@@ -81,7 +81,6 @@ import json
 import os
 import tempfile
 import time
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Literal
@@ -89,10 +88,10 @@ from typing import Annotated, Literal
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from ..errors import SapsInputError
-from ..params import VehicleParams
+from ..params import VehicleParams, load_toml_model, validate_model
 from . import fe as _fe
 
 __all__ = ["CarbodyConfig", "CarbodyFE", "CarbodyModes", "ModeInfo", "MOUNT_NAMES",
@@ -351,40 +350,10 @@ class CarbodyConfig(_Cfg):
         return self
 
 
-def _config_errors(err: ValidationError, source: str) -> SapsInputError:
-    lines, first = [], None
-    for e in err.errors():
-        key = ".".join(str(p) for p in e["loc"])
-        msg = e["msg"].removeprefix("Value error, ")
-        value = e.get("input")
-        if msg.startswith("@"):
-            _, key, value, allowed = msg.split("@", 3)
-            text = f"{source}: key '{key}': value {value} is not allowed; allowed: {allowed}"
-        elif e["type"] == "missing":
-            text = f"{source}: key '{key}' is missing; it is required"
-        elif e["type"] == "extra_forbidden":
-            text = (f"{source}: key '{key}' is not known (value {value!r}); "
-                    "see models/carbody_fe.toml")
-        else:
-            text = f"{source}: key '{key}': value {value!r}: {msg}"
-        lines.append(text)
-        if first is None:
-            first = (key, value)
-    exc = SapsInputError("\n".join(lines))
-    exc.source = source
-    exc.key, exc.value = first if first else (None, None)
-    return exc
-
-
 def carbody_config_from_dict(data: dict, source: str = "<memory>") -> CarbodyConfig:
-    """Validate a parsed car-body FE dict; raise :class:`SapsInputError` on any problem."""
-    for k in ("source", "digest"):
-        if k in data:
-            raise SapsInputError("key is reserved", source=source, key=k)
-    try:
-        return CarbodyConfig(**data, source=source)
-    except ValidationError as err:
-        raise _config_errors(err, source) from None
+    """Validate a parsed car-body FE dict; raise :class:`SapsInputError` on any problem
+    (the same checks and messages as vehicle files: :func:`saps.params.validate_model`)."""
+    return validate_model(CarbodyConfig, data, source)
 
 
 def load_carbody_config(path: str | Path | None = None) -> CarbodyConfig:
@@ -404,20 +373,9 @@ def load_carbody_config(path: str | Path | None = None) -> CarbodyConfig:
     SapsInputError
         Naming the file, the key, the value and what is allowed.
     """
-    path = Path(path) if path is not None else DEFAULT_CARBODY_CONFIG
-    src = str(path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise SapsInputError("car-body FE file not found", source=src) from None
-    except OSError as exc:
-        raise SapsInputError(f"cannot read car-body FE file: {exc.strerror}", source=src) from None
-    try:
-        data = tomllib.loads(raw.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise SapsInputError(f"not a valid TOML file: {exc}", source=src) from None
-    cfg = carbody_config_from_dict(data, source=src)
-    return cfg.model_copy(update={"digest": hashlib.sha256(raw).hexdigest()[:16]})
+    return load_toml_model(CarbodyConfig,
+                           Path(path) if path is not None else DEFAULT_CARBODY_CONFIG,
+                           "car-body FE file")
 
 
 # ---------------------------------------------------------------- FE model
