@@ -1,7 +1,8 @@
 """Speed of the detailed closed loop (issue 5): passive and Q2 at 230 km/h.
 
-Prints the wall time, the real-time factor (simulated / wall time of the time
-integration, set-up excluded and shown apart) and the SAPS / passive ratio.
+Prints the wall time of each run (set-up, static equilibrium and time
+integration of the run plus its 1 s lead-in), the real-time factor
+(simulated / wall time) and the SAPS / passive ratio.
 Goals: real-time factor >= 5; SAPS <= 1.3 x passive.
 
 Run:  .venv/bin/python benchmarks/detailed_closed_loop.py [--duration 10] [--controller Q2]
@@ -35,7 +36,6 @@ def main():
             r = simulate_detailed_case(p, s, design=d)
             e = evaluate(r)
         wall = time.perf_counter() - t0
-        solve = r.meta.get("solver_wall_time_s", r.meta.get("wall_time_s", wall))
         walls[label] = wall
         sim = args.duration + 1.0                                  # run + 1 s lead-in
         print(f"{label:>8}: {sim:g} s simulated in {wall:.2f} s wall (real-time factor "

@@ -266,7 +266,6 @@ def design_lqg(params: VehicleParams, weights: dict, *, design_model: str = "cou
     A, B, Cs = model.A, model.B, model.Cs
     Aobs = A - Kf @ Cs
     poles_obs = np.linalg.eigvals(Aobs)
-    n = A.shape[0]
     Acl = np.block([[A, -B @ K], [Kf @ Cs, A - Kf @ Cs - B @ K]])
     poles_cl = np.linalg.eigvals(Acl)
     # an undamped mode that neither the cost nor the sensors need (the bogie

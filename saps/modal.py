@@ -67,13 +67,13 @@ def _label(shape, share, coords, groups, threshold=0.2) -> str:
     return " + ".join(parts)
 
 
-def modes_from_second_order(M, C, K, coords=COORDS, groups=GROUPS, damped=True,
-                            fmax=None) -> list[Mode]:
-    """Modes of ``M x'' + C x' + K x = 0`` sorted by frequency.
+def second_order_eigen(M, C, K, damped: bool = True):
+    """Eigenvalues and displacement eigenvectors of ``M x'' + C x' + K x = 0``.
 
-    ``damped=False`` solves the undamped problem ``K phi = w^2 M phi``
-    (damping ratio 0).  Real (overdamped) eigenvalues are reported with
-    damping ratio 1 and their |lambda|/2pi as frequency.
+    Damped: the first-order companion form, keeping one of each complex
+    pair (Im >= 0; real eigenvalues of overdamped modes are kept, both of a
+    pair, as they are distinct first-order modes).  Undamped: the symmetric
+    problem ``K phi = w^2 M phi`` with ``lambda = i w``.
     """
     n = M.shape[0]
     if damped:
@@ -84,12 +84,20 @@ def modes_from_second_order(M, C, K, coords=COORDS, groups=GROUPS, damped=True,
         A[n:, n:] = -Minv @ C
         lam, vec = np.linalg.eig(A)
         keep = lam.imag >= -1e-9 * np.abs(lam)
-        lam, phis = lam[keep], vec[:n, keep]
-        # a real eigenvalue pair of an overdamped mode appears twice; keep both,
-        # they are distinct modes of the first-order system
-    else:
-        w2, phis = sl.eigh(K, M)
-        lam = 1j * np.sqrt(np.clip(w2, 0, None))
+        return lam[keep], vec[:n, keep]
+    w2, phis = sl.eigh(0.5 * (K + K.T), 0.5 * (M + M.T))
+    return 1j * np.sqrt(np.clip(w2, 0, None)), phis
+
+
+def modes_from_second_order(M, C, K, coords=COORDS, groups=GROUPS, damped=True,
+                            fmax=None) -> list[Mode]:
+    """Modes of ``M x'' + C x' + K x = 0`` sorted by frequency.
+
+    ``damped=False`` solves the undamped problem ``K phi = w^2 M phi``
+    (damping ratio 0).  Real (overdamped) eigenvalues are reported with
+    damping ratio 1 and their |lambda|/2pi as frequency.
+    """
+    lam, phis = second_order_eigen(M, C, K, damped)
     modes = []
     for k in range(len(lam)):
         mag = abs(lam[k])

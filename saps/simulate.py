@@ -1,9 +1,10 @@
 """Time simulation of the reduced models on a track, and its evaluation.
 
-The plant is linear, so the passive run uses the exact discretisation of
-``X' = A X + G W`` with a first-order hold on the track input W (it is
-piecewise linear between samples, exactly as a profile interpolated at the
-sample rate), via :func:`scipy.signal.cont2discrete` (``method="foh"``).
+The plant is linear, so runs use the exact discretisation of
+``X' = A X + B U + G W`` (:func:`discretise`, a Van Loan block exponential):
+a zero-order hold on the damper forces U (held between control samples)
+and a first-order hold on the track input W (piecewise linear between
+samples, exactly as a profile interpolated at the sample rate).
 
 A run has a lead-in of ``settle`` seconds that is simulated but not
 evaluated, so the start-up transient from the zero initial state does not
@@ -16,7 +17,6 @@ import time as _time
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from scipy.signal import cont2discrete
 
 from . import comfort, track
 from .errors import SapsInputError, SimulationError

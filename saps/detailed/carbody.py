@@ -612,7 +612,7 @@ def _mesh_operations(params, cfg, lay):
 
 
 def _mount_points(params, cfg, lay, z_conv):
-    Lt, hw = lay["Lt"], lay["hw"]
+    Lt = lay["Lt"]
     m = cfg.mounts
     zs = lay["z_seat"]
     fr, ce, re_ = params.sensors.carbody_positions

@@ -154,22 +154,9 @@ def modes_of_linear(lin: LinearSystem, damped: bool = True, fmax: float | None =
     Rigid-body modes (``|lambda|/2pi < min_frequency``) are dropped; real
     (overdamped) eigenvalues are kept with damping ratio 1.
     """
+    from ..modal import second_order_eigen
     Mr, Dr, Kr = lin.reduced
-    r = Mr.shape[0]
-    if damped:
-        Minv = np.linalg.inv(Mr)
-        A = np.zeros((2 * r, 2 * r))
-        A[:r, r:] = np.eye(r)
-        A[r:, :r] = -Minv @ Kr
-        A[r:, r:] = -Minv @ Dr
-        lam, vec = np.linalg.eig(A)
-        keep = lam.imag >= -1e-9 * np.abs(lam)
-        lam, phis = lam[keep], vec[:r, keep]
-    else:
-        Ks = 0.5 * (Kr + Kr.T)
-        Ms = 0.5 * (Mr + Mr.T)
-        w2, phis = sl.eigh(Ks, Ms)
-        lam = 1j * np.sqrt(np.clip(w2, 0, None))
+    lam, phis = second_order_eigen(Mr, Dr, Kr, damped)
     coords, groups = lin.coords, lin.groups
     idx = {c: i for i, c in enumerate(coords)}
     modes = []

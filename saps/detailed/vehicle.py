@@ -819,7 +819,7 @@ def build_detailed(params: VehicleParams, carbody=None, *, speed: float, track_p
                           track_profile=track_profile, axle_positions=X_axle,
                           wheel_names=wheel_names)
     model._rail = _Rail(4)
-    N, O, Mk = model.nodes, model.objects, model.markers
+    N, O = model.nodes, model.objects
     coord_names: dict[int, list[str]] = {}       # node -> coordinate names
 
     ground = mbs.AddObject(eii.ObjectGround())
@@ -864,7 +864,6 @@ def build_detailed(params: VehicleParams, carbody=None, *, speed: float, track_p
         return o
 
     # ---------------------------------------------------------------- car-body
-    fem = carbody.fem
     cnodes = _carbody_nodes(carbody)
     cms = _ffrf_interface(carbody, exu, ObjectFFRFreducedOrderInterface)
     ffrf = cms.AddObjectFFRFreducedOrder(mbs, positionRef=[0, 0, 0], gravity=[0, 0, -g],
