@@ -98,6 +98,9 @@ def run_paper(out: Path, *, plant: str = "detailed", duration: float = 60.0, see
     if not modes_file.exists():
         extras["modes"] = _modes_json(params, plant)
         atomic_write_json(modes_file, extras["modes"])
+    fig_dir = out / "figures"
+    if not (fig_dir / "modes.done").exists():
+        _mode_pictures(params, plant, fig_dir)
     cal_file = out / "calibration.json"
     if plant == "detailed" and not cal_file.exists():
         from .detailed.calibration import calibrate_beam
@@ -108,6 +111,28 @@ def run_paper(out: Path, *, plant: str = "detailed", duration: float = 60.0, see
                                            "seeds": list(seeds), "studies": studies,
                                            "sweep": summary.to_json()})
     return {"sweep": summary, "n_cases": len(cases)}
+
+
+def _mode_pictures(params, plant, fig_dir: Path):
+    """Fig. 3: pictures of the coupled bending modes (plant model, 6-14 Hz)."""
+    from .io import atomic_write_text
+    from .modal import reduced_modes
+    from .plots import detailed_mode_drawing, reduced_mode_drawing, save_mode_pictures
+    from .reduced import build_reduced
+    if plant == "detailed":
+        from .detailed.linear import detailed_modes
+        from .detailed.vehicle import build_detailed
+        model = build_detailed(params, speed=230 / 3.6)
+        modes = [m for m in detailed_modes(model, fmax=14.0) if m.damping_ratio < 1.0]
+        drawing = lambda m: detailed_mode_drawing(model, m)  # noqa: E731
+    else:
+        model = build_reduced(params, plant)
+        modes = reduced_modes(model)
+        drawing = lambda m: reduced_mode_drawing(model, m)  # noqa: E731
+    coupled = [m for m in modes if 6.0 <= m.frequency_hz <= 14.0
+               and m.participation.get("carbody_bending", 0.0) >= 0.1]
+    save_mode_pictures([drawing(m) for m in coupled], fig_dir, prefix="fig3")
+    atomic_write_text(fig_dir / "modes.done", "\n".join(f"{m.frequency_hz:.3f}" for m in coupled))
 
 
 def _modes_json(params, plant):
@@ -185,6 +210,8 @@ def build_report(run_dir: Path, out: Path, vehicle=None) -> Path:
                     for m in ms if m["frequency_hz"] <= 20]
             rep.table(["f [Hz]", "zeta", "label"], rows, f"Modes of the {model} model, 0-20 Hz",
                       left_columns=0)
+        for png in sorted((run_dir / "figures").glob("fig3_*.png")):
+            rep.image(png, f"Fig. 3: coupled car-body bending mode of the {plant} model ({png.stem})")
         det = modes.get(plant if plant == "detailed" else "coupling", [])
         bend = [m for m in det if m["participation"].get("carbody_bending", 0) >= 0.1
                 and 6 <= m["frequency_hz"] <= 14]
@@ -312,6 +339,12 @@ def build_report(run_dir: Path, out: Path, vehicle=None) -> Path:
         rep.section("Beam calibration (Sec. 3.2.2, Fig. 7)",
                     f"xi_1 = {c['xi1']:.4f}, H_cb = {c['neutral_axis_height']:.3f} m; fit: "
                     + ", ".join(f"{k} NRMSE {v['nrmse']:.2f}" for k, v in c["fit"].items()))
+        from types import SimpleNamespace
+        from .plots import plot_calibration
+        cres = SimpleNamespace(t=np.asarray(c["t"]), fe={k: np.asarray(v) for k, v in c["fe"].items()},
+                               beam={k: np.asarray(v) for k, v in c["beam"].items()},
+                               xi1=c["xi1"], hcb=c["neutral_axis_height"])
+        rep.figure(plot_calibration(cres), "Fig. 7: FE car-body vs calibrated beam (rigid motion constrained)")
         comps.append(Comparison("calibrated H_cb", 1.6, c["neutral_axis_height"], "m", 0.2))
         comps.append(Comparison("calibrated xi_1", 0.03, c["xi1"], "", 0.01))
     rep.section("saps beside the paper")

@@ -90,6 +90,14 @@ class HtmlReport:
                           f'src="data:image/png;base64,{data}"><figcaption>Figure {self.n_figures}. '
                           f"{html.escape(caption)}</figcaption></figure>")
 
+    def image(self, path, caption: str):
+        """Embed a PNG file (e.g. a mode picture written by ``saps modes --plot``)."""
+        data = base64.b64encode(Path(path).read_bytes()).decode("ascii")
+        self.n_figures += 1
+        self.parts.append(f'<figure id="fig{self.n_figures}"><img alt="{html.escape(caption)}" '
+                          f'src="data:image/png;base64,{data}"><figcaption>Figure {self.n_figures}. '
+                          f"{html.escape(caption)}</figcaption></figure>")
+
     def table(self, header, rows, caption: str = "", left_columns: int = 1):
         self.n_tables += 1
         cls = lambda k: ' class="l"' if k < left_columns else ""  # noqa: E731

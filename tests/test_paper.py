@@ -34,6 +34,7 @@ def test_small_paper_run_and_report(tmp_path):
                   progress=False, jobs=1)
     # fig10: passive, q at 230 (seed 1); fig15: 2 speeds x 2 controllers x 2 seeds; one shared
     assert r["sweep"].failed == 0 and r["n_cases"] == 9
+    assert list((tmp_path / "figures").glob("fig3_*.png"))          # Fig. 3 mode pictures
     html = build_report(tmp_path, tmp_path / "report.html")
     p = _Tags()
     p.feed(html.read_text())
