@@ -168,3 +168,17 @@ def test_mode_pictures_and_animation(capsys, tmp_path):
     assert code == 2 and "--plot" in err
     code, _, err = run(capsys, "modes", "--plot", str(tmp_path / "m"), "--animate", "99")
     assert code == 2 and "1..7" in err
+
+
+def test_detailed_modes_json(capsys):
+    code, out, _ = run(capsys, "modes", "--model", "detailed", "--json")
+    assert code == 0
+    data = json.loads(out)
+    assert data["model"] == "detailed"
+    f = [m["frequency_hz"] for m in data["modes"]]
+    assert f == sorted(f) and f[-1] <= 20.0
+    groups = set(data["modes"][0]["participation"])
+    assert {"carbody_bending", "carbody_rigid", "bogie_bounce", "bogie_pitch",
+            "bogie_longitudinal"} <= groups
+    assert any(10 <= m["frequency_hz"] <= 13 and m["participation"]["carbody_bending"] > 0.2
+               for m in data["modes"])
