@@ -60,6 +60,20 @@ def _check_speed_kmh(v, key):
         raise SapsInputError("speed out of range", key=key, value=v, allowed="1..400 km/h")
 
 
+def _check_rate(rate):
+    if not (200 <= rate <= 1e5):
+        raise SapsInputError("rate out of range", key="--rate", value=rate,
+                             allowed="200..100000 Hz")
+
+
+def _parse_seeds(text):
+    seeds = _parse_range(text, "--seeds")
+    if np.any(seeds != np.round(seeds)) or np.any(seeds < 0):
+        raise SapsInputError("seeds must be non-negative integers", key="--seeds",
+                             value=text, allowed="e.g. 1,2,3 or 1:5:1")
+    return [int(x) for x in seeds]
+
+
 def _vehicle(args):
     from .params import load_vehicle
     return load_vehicle(args.vehicle)
@@ -142,9 +156,8 @@ def _design_from_args(args, p):
     if weights is None:
         return None
     speed = args.design_speed
-    if not (1 <= speed <= 400):
-        raise SapsInputError("design speed out of range", key="--design-speed", value=speed,
-                             allowed="1..400 km/h")
+    _check_speed_kmh(speed, "--design-speed")
+    _check_rate(args.rate)
     if not (args.sensor_sigma > 0):
         raise SapsInputError("sensor noise model must be > 0", key="--sensor-sigma",
                              value=args.sensor_sigma, allowed="> 0 m/s^2")
@@ -157,9 +170,7 @@ def _design_from_args(args, p):
 def cmd_run(args):
     from .simulate import RunSettings, evaluate, run_summary, simulate
     p = _vehicle(args)
-    if not (200 <= args.rate <= 1e5):
-        raise SapsInputError("rate out of range", key="--rate", value=args.rate,
-                             allowed="200..100000 Hz")
+    _check_rate(args.rate)
     if args.sensor_noise < 0:
         raise SapsInputError("sensor noise must not be negative", key="--sensor-noise",
                              value=args.sensor_noise, allowed=">= 0 m/s^2")
@@ -234,7 +245,7 @@ def cmd_design(args):
 def cmd_tune(args):
     from .tune import Tuner, TuneSettings
     p = _vehicle(args)
-    seeds = tuple(int(s) for s in _parse_range(args.seeds, "--seeds"))
+    seeds = tuple(_parse_seeds(args.seeds))
     if args.duration < 5:
         raise SapsInputError("duration too short", key="--duration", value=args.duration,
                              allowed=">= 5 s")
@@ -347,19 +358,14 @@ def cmd_sweep(args):
         raise SapsInputError("a result folder is required", key="--out", allowed="a folder")
     models = [m for m in args.model.split(",") if m]
     speeds = _parse_range(args.speeds, "--speeds")
-    seeds = _parse_range(args.seeds, "--seeds")
-    if np.any(seeds != np.round(seeds)) or np.any(seeds < 0):
-        raise SapsInputError("seeds must be non-negative integers", key="--seeds",
-                             value=args.seeds, allowed="e.g. 1,2,3 or 1:5:1")
-    if not (200 <= args.rate <= 1e5):
-        raise SapsInputError("rate out of range", key="--rate", value=args.rate,
-                             allowed="200..100000 Hz")
+    seeds = _parse_seeds(args.seeds)
+    _check_rate(args.rate)
     if args.jobs is not None and args.jobs < 1:
         raise SapsInputError("need at least one job", key="--jobs", value=args.jobs,
                              allowed=">= 1")
     cases = expand_cases(models, speeds, [c for c in args.controllers.split(",") if c],
                          design_models=[d for d in args.design_model.split(",") if d],
-                         seeds=[int(s) for s in seeds], duration=args.duration,
+                         seeds=seeds, duration=args.duration,
                          track=args.track, dt=1.0 / args.rate, dampers=args.dampers,
                          lag=args.lag, sensor_noise=args.sensor_noise,
                          design_speed_kmh=args.design_speed, sensor_sigma=args.sensor_sigma)
@@ -387,7 +393,7 @@ def cmd_results(args):
 def cmd_paper(args):
     import time
     from .paper import build_report, run_paper
-    seeds = [int(x) for x in _parse_range(args.seeds, "--seeds")]
+    seeds = _parse_seeds(args.seeds)
     if args.duration < 5:
         raise SapsInputError("duration too short", key="--duration", value=args.duration,
                              allowed=">= 5 s (>= 60 s for the paper's N_MVz)")
@@ -454,9 +460,8 @@ def cmd_scan(args):
     from .reduced import build_reduced, track_response
     p = _vehicle(args)
     speeds = _parse_range(args.speeds, "--speeds")
-    if speeds.min() < 1 or speeds.max() > 400:
-        raise SapsInputError("speed out of range", key="--speeds", value=args.speeds,
-                             allowed="1..400 km/h")
+    for v in speeds:
+        _check_speed_kmh(v, "--speeds")
     if not (args.wavelength > 0 and args.amplitude > 0):
         raise SapsInputError("wavelength and amplitude must be positive", key="--wavelength",
                              value=(args.wavelength, args.amplitude), allowed="> 0 m")

@@ -32,6 +32,7 @@ forces are summed back (:meth:`SemiActiveDampers.wheelset_forces`).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -193,9 +194,7 @@ class SAPSController:
         self.lqg = DiscreteLQG(design, h)
         sad = SemiActiveDampers.from_params(params, step=h, lag=lag)
         if time_constant is not None:
-            sad = SemiActiveDampers(n=sad.n, d_min=sad.d_min, d_max=sad.d_max,
-                                    time_constant=time_constant, step=h, lag=lag,
-                                    per_wheelset=sad.per_wheelset)
+            sad = dataclasses.replace(sad, time_constant=time_constant)   # re-validated
         self.dampers = sad
         self.active = actuator == "active"
         self.K = design.K

@@ -22,7 +22,6 @@ from .errors import SapsInputError
 from .io import atomic_write_json
 
 STUDIES = Path(__file__).resolve().parent.parent / "studies"
-PAPER_SPEEDS = {"fig4": (157, 173, 212, 230)}
 #: the paper's published numbers (§3.1.1, §5.1, Table 1, Fig. 15)
 PAPER = {
     "modes_hz": (8.0, 8.8, 10.9, 11.8),
@@ -54,7 +53,7 @@ def load_studies(folder: Path = STUDIES) -> dict:
     return out
 
 
-def _speeds(spec, sweep_speeds):
+def _speeds(spec):
     if isinstance(spec, str):
         a, b, step = (float(v) for v in spec.split(":"))
         return list(np.arange(a, b + 1e-9, step))
@@ -69,7 +68,7 @@ def paper_cases(studies: dict, plant: str, duration: float, seeds, track: str, d
         plants = [plant if p == "main" else p for p in cfg.get("plants", [cfg.get("plant", "main")])]
         study_seeds = seeds if cfg.get("seeds") == "all" else seeds[:1]
         for pl in plants:
-            for v in _speeds(cfg["speeds"], None):
+            for v in _speeds(cfg["speeds"]):
                 for c in cfg["controllers"]:
                     dms = [None] if c == "passive" else cfg.get("design_models", ["coupling"])
                     for dm in dms:
@@ -223,7 +222,7 @@ def build_report(run_dir: Path, out: Path, vehicle=None) -> Path:
     # Fig. 4
     for name, cfg in studies.items():
         kind = cfg["kind"]
-        speeds = _speeds(cfg["speeds"], None)
+        speeds = _speeds(cfg["speeds"])
         if kind in ("psd", "psd_and_table1", "multi_mode"):
             for pos in ("front", "centre"):
                 curves = []

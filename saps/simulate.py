@@ -253,7 +253,8 @@ def damper_statistics(result: Result, params: VehicleParams) -> dict | None:
     n = sum(1 for k in ch if k.endswith("_force") and k.startswith("damper"))
     F = np.array([ch[f"damper{d + 1}_force"] for d in range(n)])
     Fd = np.array([ch[f"damper{d + 1}_demand"] for d in range(n)])
-    v = np.abs(np.array([ch[f"damper{d + 1}_velocity"] for d in range(n)]))
+    vel = np.array([ch[f"damper{d + 1}_velocity"] for d in range(n)])
+    v = np.abs(vel)
     tol = 1e-9 + 1e-6 * np.abs(Fd)
     moving = v > 1e-6
     at_min = moving & (np.abs(np.abs(Fd) - sa.d_min * v) <= tol)
@@ -265,7 +266,7 @@ def damper_statistics(result: Result, params: VehicleParams) -> dict | None:
             "max_force_overall_n": float(np.abs(F).max()),
             "rms_reference_n": rms(uref).tolist(), "rms_applied_n": rms(uapp).tolist(),
             "share_at_d_min": float(at_min.mean()), "share_at_d_max": float(at_max.mean()),
-            "share_non_dissipative": float(((F * np.array([ch[f"damper{d + 1}_velocity"] for d in range(n)])) > 1e-9).mean())}
+            "share_non_dissipative": float(((F * vel) > 1e-9).mean())}
 
 
 def evaluate(result: Result, bands=((1.0, 8.0), (8.0, 16.0))) -> dict:

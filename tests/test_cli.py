@@ -46,6 +46,8 @@ def test_console_script_bad_input_exits_2_without_traceback(tmp_path):
     (["scan", "--speeds", "350:150:10"], ["--speeds", "START:STOP:STEP"]),
     (["scan", "--speeds", "100:500:100"], ["--speeds", "1..400 km/h"]),
     (["tune", "--model", "detailed"], ["--model", "detailed", "coupling"]),
+    (["tune", "--seeds", "1.5"], ["--seeds", "1.5", "non-negative integers"]),
+    (["design", "--controller", "Q2", "--rate", "0"], ["--rate", "200..100000 Hz"]),
     (["track", "--spectrum", "german-lo", "--length", "100", "--out", "x.csv"],
      ["german-lo", "german-low"]),
     (["track", "--spectrum", "german-low", "--length", "-5", "--out", "x.csv"], ["length", "-5"]),

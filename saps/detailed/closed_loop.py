@@ -65,7 +65,8 @@ class SampledSAPSHook:
         self.log_demand.append(self.c.dampers.demand.copy())
         self.log_xhat.append(self.c.lqg.x.copy())
         self.log_true.append(true_reduced_state(model))
-        self.next_t += self.h * max(1, int(np.floor((t - self.next_t) / self.h + 1e-9)) + 1)
+        # the first sampling instant after t (also after a step-size cut)
+        self.next_t += self.h * (int(np.floor((t - self.next_t) / self.h + 1e-9)) + 1)
 
     def held_on(self, t_grid, values):
         """The sampled values held (zero-order) onto a time grid."""
