@@ -34,7 +34,8 @@ def _ok_jsons(store_dir: Path) -> dict:
 
 # ------------------------------------------------------------------ kill + resume
 SWEEP_SCRIPT = """
-import json, sys
+import faulthandler, json, sys
+faulthandler.dump_traceback_later(35, exit=True)   # a hang shows where (stderr), then exits
 from saps.sweep import expand_cases, run_sweep
 cases = expand_cases(["coupling"], [200, 210, 220, 230, 240, 250, 260, 270], ["Q2"],
                      duration=8.0)
@@ -102,8 +103,8 @@ def test_sigterm_and_sigint_stop_cleanly_keeping_finished_cases(tmp_path):
         _wait_for_cases(store, 1, proc)
         t0 = time.monotonic()
         proc.send_signal(sig)                   # the parent only: workers ignore SIGINT
-        out, err = proc.communicate(timeout=30)
-        assert time.monotonic() - t0 < 10, "the sweep did not stop promptly"
+        out, err = proc.communicate(timeout=60)
+        assert time.monotonic() - t0 < 10, f"the sweep did not stop promptly: {err}"
         assert proc.returncode == 0, err
         s = json.loads(out.strip().splitlines()[-1])
         assert s["interrupted"] and s["ok"] >= 1 and s["remaining"] >= 1

@@ -14,6 +14,7 @@ solver).  Results have the same channels as the reduced-model runs, so
 
 from __future__ import annotations
 
+import math
 import time as _time
 
 import numpy as np
@@ -24,20 +25,34 @@ from ..params import VehicleParams
 from ..simulate import Result, RunSettings
 
 
-def true_reduced_state(model) -> np.ndarray:
+_TRUE_STATE = (("carbody.z", 1), ("carbody.ry", -1), ("bogie1.z", 1), ("bogie1.ry", -1),
+               ("bogie2.z", 1), ("bogie2.ry", -1))
+
+
+def _true_state_map(model):
+    """(coordinate indices, signs) of :func:`true_reduced_state`, cached on the model."""
+    m = getattr(model, "_true_state_map", None)
+    if m is None:
+        idx = np.array([model.coordinate_index(n) for n, _ in _TRUE_STATE])
+        sign = np.array([float(s) for _, s in _TRUE_STATE])
+        m = model._true_state_map = (idx, sign)
+    return m
+
+
+def true_reduced_state(model, q=None, q_t=None) -> np.ndarray:
     """The detailed model's rigid coordinates in the reduced models' state
     order (Eq. 11) with the bending pair q, q' set to NaN (the FE car-body has
     no single beam coordinate).  Pitch: the reduced models take nose-up
-    positive, a rotation about +y (y to the left) is nose-down, so theta = -ry."""
-    q = np.asarray(model.mbs.systemData.GetODE2Coordinates())
-    v = np.asarray(model.mbs.systemData.GetODE2Coordinates_t())
-    idx = model.coordinate_index
-    out = []
-    for name, sign in (("carbody.z", 1), ("carbody.ry", -1), ("bogie1.z", 1), ("bogie1.ry", -1),
-                       ("bogie2.z", 1), ("bogie2.ry", -1)):
-        i = idx(name)
-        out += [sign * q[i], sign * v[i]]
-    return np.array(out + [np.nan, np.nan])
+    positive, a rotation about +y (y to the left) is nose-down, so theta = -ry.
+    ``q``, ``q_t``: the current coordinates and velocities, if already read."""
+    sd = model.mbs.systemData
+    q = np.asarray(sd.GetODE2Coordinates() if q is None else q)
+    v = np.asarray(sd.GetODE2Coordinates_t() if q_t is None else q_t)
+    idx, sign = _true_state_map(model)
+    out = np.full(2 * len(idx) + 2, np.nan)
+    out[0:-2:2] = sign * q[idx]
+    out[1:-2:2] = sign * v[idx]
+    return out
 
 
 class SampledSAPSHook:
@@ -55,18 +70,22 @@ class SampledSAPSHook:
     def __call__(self, t, model):
         if t + 1e-9 * self.h < self.next_t:
             return                                   # hold between sampling instants
+        sd = model.mbs.systemData
+        q_t = np.asarray(sd.GetODE2Coordinates_t())
         ys = np.asarray(model.measurements(), float)
         if self.noise > 0:
             ys = ys + self.noise * self.rng.standard_normal(ys.shape)
-        f = self.c.step(ys, np.asarray(model.damper_speeds(), float))
+        f = self.c.step(ys, model.damper_speeds(q_t))
         model.set_damper_forces(f)
+        # (the controller replaces these arrays at every step, it never
+        # changes them in place: no copies needed)
         self.log_t.append(t)
-        self.log_uref.append(self.c.uref.copy())
-        self.log_demand.append(self.c.dampers.demand.copy())
-        self.log_xhat.append(self.c.lqg.x.copy())
-        self.log_true.append(true_reduced_state(model))
+        self.log_uref.append(self.c.uref)
+        self.log_demand.append(self.c.dampers.demand)
+        self.log_xhat.append(self.c.lqg.x)
+        self.log_true.append(true_reduced_state(model, q_t=q_t))
         # the first sampling instant after t (also after a step-size cut)
-        self.next_t += self.h * (int(np.floor((t - self.next_t) / self.h + 1e-9)) + 1)
+        self.next_t += self.h * (math.floor((t - self.next_t) / self.h + 1e-9) + 1)
 
     def held_on(self, t_grid, values):
         """The sampled values held (zero-order) onto a time grid."""

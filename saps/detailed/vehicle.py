@@ -69,6 +69,7 @@ Only :mod:`saps.detailed` imports exudyn.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time as _time
 from dataclasses import dataclass, field
 from typing import Any, Callable
@@ -510,14 +511,15 @@ class DetailedModel:
         if not self.semi_active:
             raise SapsInputError("damper forces can only be set on a semi-active model",
                                  key="semi_active", value=False, allowed="True")
-        f = np.asarray(forces, float)
-        if f.shape != (len(self.dampers),) or not np.all(np.isfinite(f)):
+        f = np.array(forces, float)
+        # (the sum is finite only if every force is: the cheap test of this hot path)
+        if f.shape != (len(self.dampers),) or not math.isfinite(f.sum()):
             raise SapsInputError("need one finite force per damper", key="forces",
-                                 value=f.shape, allowed=f"({len(self.dampers)},)")
+                                 value=f.tolist(), allowed=f"{len(self.dampers)} finite values")
         set_par = self.mbs.SetObjectParameter
-        for o, fi in zip(self.dampers, f):
-            set_par(o, "force", -float(fi))      # ConnectorSpringDamper: force > 0 is tension
-        self._damper_force = f.copy()
+        for o, fi in zip(self.dampers, f.tolist()):
+            set_par(o, "force", -fi)             # ConnectorSpringDamper: force > 0 is tension
+        self._damper_force = f
 
     def damper_forces(self) -> np.ndarray:
         """Forces of the 8 dampers on the bogie [N] (semi-active: as last set;
@@ -914,10 +916,28 @@ def build_detailed(params: VehicleParams, carbody=None, *, speed: float, track_p
         O["carbody.surge"] = mbs.AddObject(eii.ObjectConnectorCoordinate(
             markerNumbers=[m0, m1], factor1=-float(cms.chiU[2])))
 
+    # A mount patch acts at the average of its face nodes.  Exudyn evaluates a
+    # multi-node MarkerSuperElementPosition node by node in every residual
+    # (~0.4 us per node and marker: 14 patches of 9-17 nodes made ~85 % of the
+    # residual time), so each patch gets one massless virtual mesh node whose
+    # reference position and mode-shape rows are the patch averages.  The marker
+    # position x_ref + Psi zeta is linear in the nodal rows, so this is exact;
+    # the FFRF inertia invariants were computed from the real mass matrix and
+    # do not see the virtual nodes.
+    n_real = len(cnodes)
+    virtual: dict[tuple, int] = {}
+    psi0 = np.asarray(cms.modeBasis, float)
+
     def cb_marker(idx):
-        idx = [int(i) for i in np.atleast_1d(idx)]
+        idx = tuple(int(i) for i in np.atleast_1d(idx))
+        if len(idx) == 1:
+            node = idx[0]
+        elif idx in virtual:
+            node = virtual[idx]
+        else:
+            node = virtual[idx] = n_real + len(virtual)
         return mbs.AddMarker(eii.MarkerSuperElementPosition(
-            bodyNumber=o_cb, meshNodeNumbers=idx, weightingFactors=[1.0 / len(idx)] * len(idx)))
+            bodyNumber=o_cb, meshNodeNumbers=[node], weightingFactors=[1.0]))
 
     # ---------------------------------------------------------------- bogies
     b_inertia = (BOGIE_ROLL_INERTIA, b.pitch_inertia, BOGIE_YAW_INERTIA)
@@ -1065,6 +1085,14 @@ def build_detailed(params: VehicleParams, carbody=None, *, speed: float, track_p
         for k, (pt, nd) in enumerate(hangers):
             cartesian(f"converter_mount_{k + 1}", body_marker(o, pt - pos_cv), cb_marker(nd),
                       k=(kh, kh, kv), d=(ch, ch, cv_damp))
+
+    if virtual:
+        rows = [np.mean([psi0[3 * i:3 * i + 3] for i in idx], axis=0) for idx in virtual]
+        xref0 = np.asarray(cms.xRef, float).reshape(-1, 3)
+        mbs.SetObjectParameter(o_cb, "modeBasis", np.vstack([psi0] + rows))
+        mbs.SetObjectParameter(o_cb, "referencePositions", np.concatenate(
+            [xref0.ravel()] + [xref0[list(idx)].mean(axis=0) for idx in virtual]))
+    model._ffrf["virtual_nodes"] = {v: k for k, v in virtual.items()}
 
     # ---------------------------------------------------------------- sensors
     floor_nodes = {}
@@ -1294,9 +1322,24 @@ def constant_damping_hook(c: float) -> Callable:
     return hook
 
 
+# Newton tolerances of the time integration.  Exudyn's test is on the residual
+# of the equations of motion (N, N m and modal units): |r| / n_coordinates <=
+# absolute, or |r| <= relative * (residual at the start of the step).  With
+# n = 62, 0.1 allows |r| ~ 6 N, i.e. ~2e-4 m/s^2 on the 33 t car-body against
+# ~0.1 m/s^2 rms.  Measured (benchmarks/detailed_accuracy.py): the car-body
+# accelerations agree with a 1e-8 / 1e-8 run to 1e-5 relative rms, and each
+# step takes ~1 Newton iteration instead of 3.7 (Exudyn's defaults 1e-10 /
+# 1e-8 make the modified Newton iterate, and rebuild its Jacobian, all the
+# time).  The solver still checks convergence and halves the step when a
+# Newton iteration fails (e.g. at a loss of wheel-rail contact).
+NEWTON_TOLERANCE = 0.1
+NEWTON_RELATIVE_TOLERANCE = 1e-2
+
+
 def simulate_detailed(model: DetailedModel, duration: float, dt: float = 1e-3, *,
                       track_profile=None, settle: float = 0.5, step_hook: Callable | None = None,
-                      spectral_radius: float = 0.8, newton_tolerance: float = 1e-6,
+                      spectral_radius: float = 0.8, newton_tolerance: float = NEWTON_TOLERANCE,
+                      newton_relative_tolerance: float = NEWTON_RELATIVE_TOLERANCE,
                       linear_solver: str = "dense"):
     """Run the detailed model over a track from its static equilibrium.
 
@@ -1328,9 +1371,10 @@ def simulate_detailed(model: DetailedModel, duration: float, dt: float = 1e-3, *
     spectral_radius : float
         Of the generalised-alpha method (numerical damping of the fast
         contact and Maxwell modes).
-    newton_tolerance : float
-        ``newton.absoluteTolerance`` (1e-6; the default 1e-10 makes the
-        modified Newton rebuild the Jacobian nearly every step).
+    newton_tolerance, newton_relative_tolerance : float
+        ``newton.absoluteTolerance`` and ``newton.relativeTolerance``
+        (:data:`NEWTON_TOLERANCE`, :data:`NEWTON_RELATIVE_TOLERANCE`; see
+        there why they are this loose and what it costs in accuracy).
     linear_solver : {"dense", "sparse"}
 
     Returns
@@ -1361,7 +1405,9 @@ def simulate_detailed(model: DetailedModel, duration: float, dt: float = 1e-3, *
             ("dt", dt, lambda v: DT_RANGE[0] <= v <= DT_RANGE[1], "1e-5 .. 5e-3 s"),
             ("settle", settle, lambda v: 0 <= v <= 600, "0 .. 600 s"),
             ("spectral_radius", spectral_radius, lambda v: 0 <= v <= 1, "0 .. 1"),
-            ("newton_tolerance", newton_tolerance, lambda v: 0 < v < 1, "0 < tol < 1")):
+            ("newton_tolerance", newton_tolerance, lambda v: 0 < v <= 10, "0 < tol <= 10"),
+            ("newton_relative_tolerance", newton_relative_tolerance, lambda v: 0 < v < 1,
+             "0 < tol < 1")):
         try:
             fv = float(val)
         except (TypeError, ValueError):
@@ -1401,7 +1447,7 @@ def simulate_detailed(model: DetailedModel, duration: float, dt: float = 1e-3, *
             if step_hook is not None:
                 step_hook(t0, model)
             if model.semi_active:
-                f_log.append((t0, model._damper_force.copy()))
+                f_log.append((t0, model._damper_force))   # replaced, never changed in place
             return True
         mbs.SetPreStepUserFunction(pre_step)
     else:
@@ -1415,6 +1461,7 @@ def simulate_detailed(model: DetailedModel, duration: float, dt: float = 1e-3, *
     ti.generalizedAlpha.computeInitialAccelerations = True
     ti.newton.useModifiedNewton = True
     ti.newton.absoluteTolerance = float(newton_tolerance)
+    ti.newton.relativeTolerance = float(newton_relative_tolerance)
     ti.adaptiveStep = True      # recovers a failed Newton (loss of contact) by smaller steps
     ss.solution.sensors.writePeriod = dt
     ss.linearSolver.solverType = (exu.LinearSolverType.EXUdense if linear_solver == "dense"
