@@ -16,12 +16,11 @@ $(STAMP): pyproject.toml constraints.txt
 
 setup: $(STAMP)
 
-# The main job: the paper study with the default vehicle (every figure and
-# table, then results/paper/report.html). It runs on the 7-DOF-Coupling plant
-# until the detailed Exudyn plant is fast enough for the whole study in
-# 15 minutes (see docs/status.md); `saps paper --plant detailed` is the full one.
+# The main job: the paper study with the default vehicle on the detailed
+# Exudyn plant (every figure and table, then results/paper/report.html).
+# Resumable: rerun the same command after an interruption.
 main: $(STAMP)
-	$(BIN)/saps paper --plant coupling --out results/paper
+	$(BIN)/saps paper --out results/paper
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

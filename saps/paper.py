@@ -37,6 +37,24 @@ PAPER = {
 }
 
 
+#: bands of the "where does SAPS not help" table (the Wb weighting still
+#: counts up to 80 Hz: 0.53 at 31.5 Hz)
+WHY_BANDS = ((1.0, 8.0), (8.0, 16.0), (16.0, 40.0), (40.0, 80.0))
+WHY_TEXT = (
+    "A rise above 16 Hz while 1-16 Hz falls is the semi-active constraint at work: the damper "
+    "force must change sign with the damper speed, and at high speed that speed is dominated by "
+    "wheelset vibration above 20 Hz (slab harmonics, 17.8/35.7 Hz at 350 km/h), so the clipped "
+    "force follows it and the secondary dampers (pure viscous in both models) carry it to the "
+    "car-body. The ideal actuator (--dampers active) does not do this, and the lag on the damping "
+    "coefficient (--lag coefficient) halves it; see docs/status.md.")
+
+
+def _band_rms_rows(fs, bands):
+    f, S = fs
+    return [float(np.sqrt(np.trapezoid(S[(f >= a) & (f < b)], f[(f >= a) & (f < b)])))
+            for a, b in bands]
+
+
 def load_studies(folder: Path = STUDIES) -> dict:
     out = {}
     for f in sorted(folder.glob("fig*.toml")):
@@ -47,6 +65,13 @@ def load_studies(folder: Path = STUDIES) -> dict:
         for key in ("title", "kind", "speeds", "controllers"):
             if key not in cfg:
                 raise SapsInputError(f"key '{key}' is missing", source=str(f), key=key)
+        if "seed_speeds" in cfg:
+            sp = cfg["seed_speeds"]
+            ok = isinstance(sp, list) and all(isinstance(v, (int, float)) for v in sp)
+            if not ok or any(all(abs(v - w) > 1e-9 for w in _speeds(cfg["speeds"])) for v in sp):
+                raise SapsInputError("seed_speeds must be a list of speeds of the study",
+                                     source=str(f), key="seed_speeds", value=sp,
+                                     allowed=f"a subset of speeds = {cfg['speeds']}")
         out[f.stem] = cfg
     if not out:
         raise SapsInputError("no study configs (fig*.toml)", source=str(folder))
@@ -66,9 +91,13 @@ def paper_cases(studies: dict, plant: str, duration: float, seeds, track: str, d
     cases = {}
     for name, cfg in studies.items():
         plants = [plant if p == "main" else p for p in cfg.get("plants", [cfg.get("plant", "main")])]
-        study_seeds = seeds if cfg.get("seeds") == "all" else seeds[:1]
+        all_seeds = cfg.get("seeds") == "all"
+        seed_speeds = _speeds(cfg["seed_speeds"]) if "seed_speeds" in cfg else None
         for pl in plants:
             for v in _speeds(cfg["speeds"]):
+                every = all_seeds and (seed_speeds is None or
+                                       any(abs(v - w) < 1e-9 for w in seed_speeds))
+                study_seeds = seeds if every else seeds[:1]
                 for c in cfg["controllers"]:
                     dms = [None] if c == "passive" else cfg.get("design_models", ["coupling"])
                     for dm in dms:
@@ -314,11 +343,34 @@ def build_report(run_dir: Path, out: Path, vehicle=None) -> Path:
                 rep.figure(plot_over_speed(speeds, series, f"N_MVz {pos}, normalised by passive at 230 km/h",
                                            "N_MVz / N_MVz(passive, 230 km/h)", spread=spread),
                            f"Fig. 15: N_MVz at the car-body {pos} over speed (mean and range over seeds)")
-                worse = [f"{v:g}" for k, v in enumerate(speeds)
+                worse = [(v, c) for k, v in enumerate(speeds)
                          for c in cfg["controllers"][1:] if series[c][k] >= series["passive"][k]]
                 if worse:
-                    rep.paragraph(f"At the {pos}, SAPS does not improve N_MVz at: "
-                                  + ", ".join(sorted(set(worse), key=float)) + " km/h.")
+                    rep.paragraph(f"At the {pos}, SAPS does not improve N_MVz at: " + "; ".join(
+                        f"{v:g} km/h ({', '.join(c for w, c in worse if w == v)})"
+                        for v in sorted({v for v, _ in worse})) + ". Where the rise is, by "
+                        "frequency band (first seed):")
+                    rep.table(["speed [km/h]", "controller"] + [f"{a:g}-{b:g} Hz [m/s²]" for a, b in
+                                                                 WHY_BANDS], [
+                        [f"{v:g}", c] + _band_rms_rows(psd(r, pos), WHY_BANDS)
+                        for v in sorted({v for v, _ in worse})
+                        for c in ["passive"] + [c for w, c in worse if w == v]
+                        if (r := get(plant, c, v))],
+                        f"Car-body {pos}: RMS by band where SAPS does not improve N_MVz", left_columns=2)
+                    rep.paragraph(WHY_TEXT)
+                spread_rows = []
+                for v in _speeds(cfg.get("seed_speeds", [])):
+                    for c in cfg["controllers"]:
+                        vals = [r[0]["metrics"]["nmvz"][pos] for s in seeds if (r := get(plant, c, v, s))]
+                        if len(vals) > 1:
+                            spread_rows.append([f"{v:g}", c, len(vals), float(np.mean(vals)),
+                                                float(np.min(vals)), float(np.max(vals)),
+                                                100 * float(np.std(vals, ddof=1) / np.mean(vals))])
+                if spread_rows:
+                    rep.table(["speed [km/h]", "controller", "seeds", "mean N_MVz", "min", "max",
+                               "std / mean [%]"], spread_rows,
+                              f"N_MVz at the car-body {pos}: spread over track seeds "
+                              f"({meta['duration_s']:g} s per run)", left_columns=2)
                 if pos == "centre":
                     peak_v = speeds[int(np.nanargmax(series["passive"]))]
                     comps.append(Comparison("passive N_MVz peak speed (centre)", 230.0, peak_v, "km/h", 10.0))

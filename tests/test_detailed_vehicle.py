@@ -293,3 +293,44 @@ def test_bad_input(params, carbody, model):
         model.set_damper_forces(np.zeros(8))          # passive model
     with pytest.raises(SapsInputError):
         detailed_modes(model, speed=V230)
+
+
+def test_virtual_mount_nodes_are_the_patch_averages(params, carbody):
+    """Each multi-node mount patch acts through one virtual mesh node: in any
+    configuration (rigid motion + deformation) its position must equal the
+    average of the patch's real nodes, as Exudyn computes them itself."""
+    m = dv.build_detailed(params, carbody, speed=V230)
+    virtual = m._ffrf["virtual_nodes"]
+    if not virtual:
+        pytest.skip("this car-body has single-node mounts only")
+    sd = m.mbs.systemData
+    q = np.array(sd.GetODE2Coordinates())
+    rng = np.random.default_rng(5)
+    for name in ("carbody.x", "carbody.z", "carbody.rx", "carbody.ry", "carbody.rz"):
+        q[m.coordinate_index(name)] += rng.normal(0, 0.05)
+    for k in range(m._ffrf["n_modes"]):
+        q[m.coordinate_index(f"carbody.q{k + 1}")] += rng.normal(0, 0.02)
+    sd.SetODE2Coordinates(list(q))
+    o = m.objects["carbody"]
+    pos = m._exu.OutputVariableType.Position
+    cur = m._exu.ConfigurationType.Current
+
+    def p(node):
+        return np.array(m.mbs.GetObjectOutputSuperElement(o, pos, node, cur))
+    for vnode, patch in virtual.items():
+        assert len(patch) > 1
+        avg = np.mean([p(i) for i in patch], axis=0)
+        assert np.allclose(p(vnode), avg, rtol=0, atol=1e-12 * (1 + np.abs(avg).max()))
+
+
+def test_a_finished_model_is_freed(params, carbody):
+    """Nothing of Exudyn's (user functions, the pre-step hook) may keep a
+    model alive after a run: a sweep worker runs hundreds of cases."""
+    import gc
+    import weakref
+    m = dv.build_detailed(params, carbody, speed=V230, semi_active=True)
+    dv.simulate_detailed(m, 0.05, settle=0.0, step_hook=dv.constant_damping_hook(1e4))
+    ref = weakref.ref(m)
+    del m
+    gc.collect()
+    assert ref() is None

@@ -2,6 +2,9 @@
 
 from html.parser import HTMLParser
 
+import pytest
+
+from saps.errors import SapsInputError
 from saps.paper import build_report, load_studies, paper_cases, run_paper
 
 
@@ -32,8 +35,9 @@ def test_small_paper_run_and_report(tmp_path):
                                  "controllers": ["passive", "Q2-tuned"]}}
     r = run_paper(tmp_path, plant="coupling", duration=6.0, seeds=(1, 2), studies=sub,
                   progress=False, jobs=1)
-    # fig10: passive, q at 230 (seed 1); fig15: 2 speeds x 2 controllers x 2 seeds; one shared
-    assert r["sweep"].failed == 0 and r["n_cases"] == 9
+    # fig15: 2 controllers at 200 km/h (seed 1) and at 230 km/h (seed_speeds: seeds 1, 2);
+    # fig10: passive (shared with fig15) and q at 230 km/h, seed 1
+    assert r["sweep"].failed == 0 and r["n_cases"] == 2 + 4 + 1
     assert list((tmp_path / "figures").glob("fig3_*.png"))          # Fig. 3 mode pictures
     html = build_report(tmp_path, tmp_path / "report.html")
     p = _Tags()
@@ -41,7 +45,17 @@ def test_small_paper_run_and_report(tmp_path):
     assert p.n.get("figure", 0) >= 4 and p.n.get("table", 0) >= 4
     text = html.read_text()
     assert "Table 1" in text and "within tolerance" in text and "Assumed and external values" in text
+    assert "spread over track seeds" in text
     # a second run resumes: nothing is recomputed
     r2 = run_paper(tmp_path, plant="coupling", duration=6.0, seeds=(1, 2), studies=sub,
                    progress=False, jobs=1)
     assert r2["sweep"].ran == 0 and r2["sweep"].skipped == r["n_cases"]
+
+
+def test_seed_speeds_outside_the_studys_speeds_are_refused(tmp_path):
+    (tmp_path / "fig99_bad.toml").write_text(
+        'title = "x"\nkind = "nmvz_speed"\nspeeds = [150, 230]\ncontrollers = ["passive"]\n'
+        'seeds = "all"\nseed_speeds = [240]\n')
+    with pytest.raises(SapsInputError) as e:
+        load_studies(tmp_path)
+    assert e.value.key == "seed_speeds" and "fig99_bad.toml" in str(e.value)

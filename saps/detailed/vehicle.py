@@ -418,6 +418,15 @@ class _Rail:
         return z[i] + w * (z[i + 1] - z[i]), dz[i] + w * (dz[i + 1] - dz[i])
 
 
+class _RailHolder:
+    """The current :class:`_Rail` of a model (see ``DetailedModel._rail_holder``)."""
+
+    __slots__ = ("current",)
+
+    def __init__(self):
+        self.current = None
+
+
 # ------------------------------------------------------------------ the model
 @dataclass
 class DetailedModel:
@@ -472,12 +481,25 @@ class DetailedModel:
     build_time_s: float = 0.0
     # internals
     _static_constraints: list = field(default_factory=list, repr=False)
-    _rail: Any = field(default=None, repr=False)
+    # The rail input sits in a holder that the contact user functions keep: a
+    # closure over the model itself would make a reference cycle through
+    # Exudyn's C++ side (model -> mbs -> user function -> model) that Python's
+    # garbage collector cannot see, so no model would ever be freed (a sweep
+    # worker grew by ~110 MB per 20 s case).
+    _rail_holder: Any = field(default_factory=lambda: _RailHolder(), repr=False)
     _hertz: dict = field(default_factory=dict, repr=False)
     _J_damper: Any = field(default=None, repr=False)
     _J_sensor: Any = field(default=None, repr=False)
     _ffrf: dict = field(default_factory=dict, repr=False)
     _damper_force: Any = field(default=None, repr=False)
+
+    @property
+    def _rail(self):
+        return self._rail_holder.current
+
+    @_rail.setter
+    def _rail(self, rail):
+        self._rail_holder.current = rail
 
     # ---- coordinates
     @property
@@ -957,13 +979,13 @@ def build_detailed(params: VehicleParams, carbody=None, *, speed: float, track_p
     k_lin0 = 1.5 * P0 ** (1 / 3) / G
     c_contact = 2 * opt.contact_damping_ratio * np.sqrt(k_lin0 * m_ws / 2)
     c_creep = p.wheel_rail.longitudinal_creep_coefficient / V
-    rail = model
+    rail = model._rail_holder          # not the model: see DetailedModel._rail_holder
 
     def hertz_uf(j, c_ct):
         inv_G = 1.0 / G
 
         def uf(mbs_, t, item, d, v, k, dmp, off):
-            zr, dzr = rail._rail.at(t, j)
+            zr, dzr = rail.current.at(t, j)
             delta = zr - d[2]          # d = (p_wheel - p_rail) - offset, offset_z = R + delta_ref
             if delta <= 0.0:
                 return [0.0, 0.0, 0.0]
@@ -976,7 +998,7 @@ def build_detailed(params: VehicleParams, carbody=None, *, speed: float, track_p
         n, o = rigid_body(name, (X_axle[j], 0.0, R), m_ws, (I_roll, WHEELSET_SPIN_INERTIA, I_roll))
         if opt.wheelsets == "prescribed":
             def zfun(mbs_, t, item, off, j=j):
-                return rail._rail.at(t, j)[0]
+                return rail.current.at(t, j)[0]
             for k in range(6):
                 if opt.planar and k in (1, 3, 5):
                     continue
