@@ -405,14 +405,14 @@ def cmd_paper(args):
     html = build_report(out, out / "report.html", vehicle=args.vehicle)
     s = r["sweep"]
     print(f"saps paper: {r['n_cases']} cases ({s.skipped} already done, {s.ok} run, {s.failed} failed) "
-          f"on the {args.plant} plant; report {html}; wall time {time.perf_counter() - t0:.0f} s")
+          f"on the {args.plant} plant; report {html} (and .pdf); wall time {time.perf_counter() - t0:.0f} s")
     return 130 if s.interrupted else (EXIT_SIMULATION if s.failed else 0)
 
 
 def cmd_report(args):
     from .paper import build_report
     html = build_report(Path(args.dir), Path(args.out), vehicle=args.vehicle)
-    print(f"wrote {html}")
+    print(f"wrote {html} and {html.with_suffix('.pdf')}")
     return 0
 
 

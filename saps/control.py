@@ -329,6 +329,7 @@ class DiscreteLQG:
         self.Phi, self.Gam = E[:n, :n], E[:n, n:]
         self.F = np.hstack([self.Phi, self.Gam])                  # x+ = F [x; U; Ys]
         self.K = design.K
+        self._mK = -design.K
         self.z = np.zeros(n + k)
         self.n = n
         self.reset()
@@ -343,7 +344,7 @@ class DiscreteLQG:
         z[self.n:self.n + 4] = u
         z[self.n + 4:] = ys
         self.x = self.F @ z
-        return -(self.K @ self.x)
+        return self._mK @ self.x
 
     def closed_loop_spectral_radius(self) -> float:
         """Spectral radius of the sampled design plant with this controller,

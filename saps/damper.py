@@ -59,11 +59,14 @@ def clipped_force(f_ref, v, d_min: float, d_max: float):
     """
     f_ref = np.asarray(f_ref, float)
     v = np.asarray(v, float)
+    # ns = the sign a dissipative force must have; f_ref * ns is |f_ref| for a
+    # dissipative reference and negative otherwise, so clipping it to
+    # [d_min |v|, d_max |v|] gives the magnitude of Eq. 2 in both cases
+    # (d_min |v| for a reference that would add energy); v = 0 gives 0.
+    # Few numpy calls, no np.clip: this runs at every sample of the Exudyn hook.
+    ns = -np.sign(v)
     av = np.abs(v)
-    # np.minimum/maximum rather than np.clip: this runs every step in the hook
-    mag = np.minimum(np.maximum(np.abs(f_ref), d_min * av), d_max * av)
-    f = np.copysign(mag, -v)
-    return np.where(f_ref * v > 0, -d_min * v, f)
+    return ns * np.minimum(np.maximum(f_ref * ns, d_min * av), d_max * av)
 
 
 @dataclass
@@ -109,6 +112,8 @@ class SemiActiveDampers:
             raise SapsInputError("number of dampers must be a multiple of dampers per wheelset",
                                  key="n", value=self.n)
         self._starts = np.arange(0, self.n, self.per_wheelset)
+        k = self.per_wheelset
+        self._share = np.repeat(np.eye(self.n // k), k, axis=0) / k      # n x n_wheelsets
         if self.time_constant > 0:
             self.alpha = float(np.exp(-self.step / self.time_constant))
             # mean of the lag response over one step, per unit of (x[k] - x_d)
@@ -131,7 +136,7 @@ class SemiActiveDampers:
 
     def share_reference(self, wheelset_ref):
         """Per-damper references: each wheelset's force shared equally."""
-        return np.repeat(wheelset_ref, self.per_wheelset) * (1.0 / self.per_wheelset)
+        return self._share @ wheelset_ref
 
     def wheelset_forces(self, damper_forces=None):
         """Sum of the applied forces of each wheelset's dampers."""
@@ -150,9 +155,9 @@ class SemiActiveDampers:
         self.demand = fd
         a, m = self.alpha, self.mean_factor
         if self.lag == "force":
-            held = fd + (self.force - fd) * m
-            self.force = fd + (self.force - fd) * a
-            return held
+            diff = self.force - fd
+            self.force = fd + diff * a
+            return fd + diff * m
         v = np.asarray(v, float)
         av = np.abs(v)
         cd = np.clip(np.abs(fd) / np.maximum(av, 1e-12), self.d_min, self.d_max)

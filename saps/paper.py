@@ -49,6 +49,23 @@ WHY_TEXT = (
     "coefficient (--lag coefficient) halves it; see docs/status.md.")
 
 
+def _match_modes(paper_hz, modes):
+    """One model mode per paper mode at most, each used once: the assignment
+    with the smallest sum of relative frequency deviations (None where the
+    model has fewer modes than the paper)."""
+    from itertools import permutations
+    n = min(len(paper_hz), len(modes))
+    best, best_cost = [None] * len(paper_hz), np.inf
+    for slots in permutations(range(len(paper_hz)), n):
+        for chosen in permutations(range(len(modes)), n):
+            cost = sum(abs(modes[c]["frequency_hz"] / paper_hz[s] - 1) for s, c in zip(slots, chosen))
+            if cost < best_cost:
+                best_cost, best = cost, [None] * len(paper_hz)
+                for s, c in zip(slots, chosen):
+                    best[s] = modes[c]
+    return best
+
+
 def _band_rms_rows(fs, bands):
     f, S = fs
     return [float(np.sqrt(np.trapezoid(S[(f >= a) & (f < b)], f[(f >= a) & (f < b)])))
@@ -194,7 +211,8 @@ def _index(store_dir: Path):
 
 
 def build_report(run_dir: Path, out: Path, vehicle=None) -> Path:
-    """The HTML report of a paper run (figures, tables, paper vs saps, assumptions)."""
+    """The HTML report of a paper run (figures, tables, paper vs saps,
+    assumptions), and the same as a PDF beside it (``out`` with ``.pdf``)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -243,11 +261,12 @@ def build_report(run_dir: Path, out: Path, vehicle=None) -> Path:
         det = modes.get(plant if plant == "detailed" else "coupling", [])
         bend = [m for m in det if m["participation"].get("carbody_bending", 0) >= 0.1
                 and 6 <= m["frequency_hz"] <= 14]
-        for k, fp in enumerate(PAPER["modes_hz"]):
-            best = min(bend, key=lambda m: abs(m["frequency_hz"] - fp)) if bend else None
-            comps.append(Comparison(f"coupled bending mode {k + 1}", fp,
-                                    best["frequency_hz"] if best else None, "Hz", 0.03, True,
-                                    best["label"] if best else "no mode with >= 10 % bending"))
+        for k, (fp, best) in enumerate(zip(PAPER["modes_hz"], _match_modes(PAPER["modes_hz"], bend))):
+            comps.append(Comparison(
+                f"coupled bending mode {k + 1}", fp, best["frequency_hz"] if best else None, "Hz",
+                0.03, True, best["label"] if best else
+                f"not found: the model has {len(bend)} mode(s) with >= 10 % bending in 6-14 Hz, "
+                "each matched to one paper mode"))
     # Fig. 4
     for name, cfg in studies.items():
         kind = cfg["kind"]
@@ -413,4 +432,6 @@ def build_report(run_dir: Path, out: Path, vehicle=None) -> Path:
                  "Table A.1 is missing: the vehicle is the reconstructed set of parameters.md."])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return rep.write(out)
+        path = rep.write(out)
+        rep.write_pdf(Path(out).with_suffix(".pdf"))        # the same content, for print
+        return path

@@ -65,18 +65,22 @@ class HtmlReport:
     def __init__(self, title: str, subtitle: str = ""):
         self.title, self.subtitle = title, subtitle
         self.parts: list[str] = []
+        self.items: list[tuple] = []          # the same content for :meth:`write_pdf`
         self.n_figures = self.n_tables = 0
 
     def section(self, title: str, text: str = ""):
         self.parts.append(f"<h2>{html.escape(title)}</h2>")
+        self.items.append(("heading", title))
         if text:
             self.paragraph(text)
 
     def paragraph(self, text: str):
         self.parts.append(f"<p>{html.escape(text)}</p>")
+        self.items.append(("text", text))
 
     def bullets(self, items):
         self.parts.append("<ul>" + "".join(f"<li>{html.escape(str(i))}</li>" for i in items) + "</ul>")
+        self.items.append(("text", "\n".join(f"- {i}" for i in items)))
 
     def figure(self, fig, caption: str, dpi: int = 110):
         """Embed a matplotlib figure as PNG (the figure is closed)."""
@@ -84,19 +88,19 @@ class HtmlReport:
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
         plt.close(fig)
-        data = base64.b64encode(buf.getvalue()).decode("ascii")
-        self.n_figures += 1
-        self.parts.append(f'<figure id="fig{self.n_figures}"><img alt="{html.escape(caption)}" '
-                          f'src="data:image/png;base64,{data}"><figcaption>Figure {self.n_figures}. '
-                          f"{html.escape(caption)}</figcaption></figure>")
+        self._png(buf.getvalue(), caption)
 
     def image(self, path, caption: str):
         """Embed a PNG file (e.g. a mode picture written by ``saps modes --plot``)."""
-        data = base64.b64encode(Path(path).read_bytes()).decode("ascii")
+        self._png(Path(path).read_bytes(), caption)
+
+    def _png(self, png: bytes, caption: str):
+        data = base64.b64encode(png).decode("ascii")
         self.n_figures += 1
         self.parts.append(f'<figure id="fig{self.n_figures}"><img alt="{html.escape(caption)}" '
                           f'src="data:image/png;base64,{data}"><figcaption>Figure {self.n_figures}. '
                           f"{html.escape(caption)}</figcaption></figure>")
+        self.items.append(("figure", png, f"Figure {self.n_figures}. {caption}"))
 
     def table(self, header, rows, caption: str = "", left_columns: int = 1):
         self.n_tables += 1
@@ -106,6 +110,8 @@ class HtmlReport:
                                         for k, v in enumerate(r)) + "</tr>" for r in rows)
         cap = f"<caption>Table {self.n_tables}. {html.escape(caption)}</caption>" if caption else ""
         self.parts.append(f"<table>{cap}<tr>{head}</tr>{body}</table>")
+        self.items.append(("table", f"Table {self.n_tables}. {caption}", [str(h) for h in header],
+                           [[_fmt(v) for v in r] for r in rows]))
 
     def comparisons(self, items, caption: str = "saps beside the paper"):
         self.n_tables += 1
@@ -119,6 +125,13 @@ class HtmlReport:
                         f"<td>{html.escape(c.tolerance_text())}</td><td class=\"mark\">{mark}</td>"
                         f'<td class="l">{html.escape(c.note)}</td></tr>')
         n_in = sum(1 for c in items if c.within)
+        self.items.append(("table", f"Table {self.n_tables}. {caption} ({n_in} of {len(items)} "
+                           "within tolerance)", ["quantity", "paper", "saps", "tolerance", "verdict"],
+                           [[c.quantity, f"{_fmt(c.paper)} {c.unit}",
+                             f"{_fmt(c.saps)} {c.unit}" if c.saps is not None else "–",
+                             c.tolerance_text(),
+                             {True: "within", False: "outside", None: "not computed"}[c.within]]
+                            for c in items]))
         self.parts.append(
             f"<table><caption>Table {self.n_tables}. {html.escape(caption)} ({n_in} of "
             f"{len(items)} within tolerance)</caption><tr><th class=\"l\">quantity</th><th>paper</th>"
@@ -135,6 +148,64 @@ class HtmlReport:
 
     def write(self, path: str | Path) -> Path:
         return atomic_write_text(path, self.render())
+
+    def write_pdf(self, path: str | Path) -> Path:
+        """The same report as a PDF (matplotlib only, A4 pages): text and
+        tables as monospaced text, figures as images, written atomically."""
+        import textwrap
+
+        import matplotlib.image as mpimg
+        import matplotlib.pyplot as plt
+        from matplotlib.backends.backend_pdf import PdfPages
+
+        from .io import atomic_write_bytes
+        W, H, lines_per_page, width = 8.27, 11.69, 70, 110
+        pages: list = []                      # ("lines", [...]) or ("figure", png, caption)
+        lines = [self.title, self.subtitle, ""]
+
+        def flush():
+            nonlocal lines
+            while lines:
+                pages.append(("lines", lines[:lines_per_page]))
+                lines = lines[lines_per_page:]
+        for item in self.items:
+            if item[0] == "heading":
+                lines += ["", item[1].upper(), ""]
+            elif item[0] == "text":
+                for para in item[1].split("\n"):
+                    lines += textwrap.wrap(para, width) or [""]
+                lines.append("")
+            elif item[0] == "table":
+                _, caption, header, rows = item
+                cols = [header] + rows
+                wcol = [min(40, max(len(str(r[k])) if k < len(r) else 0 for r in cols))
+                        for k in range(len(header))]
+                lines += textwrap.wrap(caption, width)
+                for r in cols:
+                    lines.append("  ".join(str(v)[:wcol[k]].ljust(wcol[k])
+                                           for k, v in enumerate(r))[:width + 20])
+                lines.append("")
+            else:
+                flush()
+                pages.append(item)
+        flush()
+        buf = io.BytesIO()
+        with PdfPages(buf) as pdf:
+            for page in pages:
+                fig = plt.figure(figsize=(W, H))
+                if page[0] == "lines":
+                    fig.text(0.06, 0.96, "\n".join(page[1]), va="top", ha="left",
+                             family="monospace", fontsize=6.5)
+                else:
+                    img = mpimg.imread(io.BytesIO(page[1]), format="png")
+                    ax = fig.add_axes([0.06, 0.15, 0.88, 0.78])
+                    ax.imshow(img)
+                    ax.axis("off")
+                    fig.text(0.06, 0.1, "\n".join(textwrap.wrap(page[2], 100)), va="top",
+                             fontsize=8)
+                pdf.savefig(fig)
+                plt.close(fig)
+        return atomic_write_bytes(path, buf.getvalue())
 
 
 def _fmt(v) -> str:

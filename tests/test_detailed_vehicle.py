@@ -334,3 +334,14 @@ def test_a_finished_model_is_freed(params, carbody):
     del m
     gc.collect()
     assert ref() is None
+
+
+def test_an_error_in_the_step_hook_is_reported_with_its_cause_and_time(params, carbody):
+    from saps.errors import SimulationError
+    m = dv.build_detailed(params, carbody, speed=V230, semi_active=True)
+
+    def hook(t, model):                       # a controller that goes NaN after 20 ms
+        model.set_damper_forces(np.full(8, np.nan if t > 0.0205 else 0.0))
+    with pytest.raises(SimulationError) as e:
+        dv.simulate_detailed(m, 0.1, settle=0.0, step_hook=hook)
+    assert "finite force" in str(e.value) and e.value.time == pytest.approx(0.021, abs=1e-9)

@@ -46,6 +46,9 @@ def test_small_paper_run_and_report(tmp_path):
     text = html.read_text()
     assert "Table 1" in text and "within tolerance" in text and "Assumed and external values" in text
     assert "spread over track seeds" in text
+    pdf = (tmp_path / "report.pdf").read_bytes()
+    assert pdf.startswith(b"%PDF") and pdf.count(b"/Type /Page\n") + pdf.count(b"/Type /Page ") \
+        >= p.n["figure"]                                       # one page per figure at least
     # a second run resumes: nothing is recomputed
     r2 = run_paper(tmp_path, plant="coupling", duration=6.0, seeds=(1, 2), studies=sub,
                    progress=False, jobs=1)
@@ -59,3 +62,13 @@ def test_seed_speeds_outside_the_studys_speeds_are_refused(tmp_path):
     with pytest.raises(SapsInputError) as e:
         load_studies(tmp_path)
     assert e.value.key == "seed_speeds" and "fig99_bad.toml" in str(e.value)
+
+
+def test_each_model_mode_is_matched_to_one_paper_mode_at_most():
+    from saps.paper import _match_modes
+    two = [{"frequency_hz": 10.73}, {"frequency_hz": 11.85}]
+    assert [m and m["frequency_hz"] for m in _match_modes((8.0, 8.8, 10.9, 11.8), two)] == \
+        [None, None, 10.73, 11.85]
+    five = [{"frequency_hz": f} for f in (13.0, 9.0, 11.9, 7.9, 10.8)]
+    assert [m["frequency_hz"] for m in _match_modes((8.0, 8.8, 10.9, 11.8), five)] == \
+        [7.9, 9.0, 10.8, 11.9]

@@ -65,7 +65,7 @@ class SampledSAPSHook:
         self.noise = sensor_noise
         self.rng = np.random.default_rng([seed, 7919])
         self.log_t, self.log_uref, self.log_demand, self.log_xhat = [], [], [], []
-        self.log_true = []
+        self.log_q, self.log_v = [], []          # raw rigid coordinates: see true_states
 
     def __call__(self, t, model):
         if t + 1e-9 * self.h < self.next_t:
@@ -83,9 +83,20 @@ class SampledSAPSHook:
         self.log_uref.append(self.c.uref)
         self.log_demand.append(self.c.dampers.demand)
         self.log_xhat.append(self.c.lqg.x)
-        self.log_true.append(true_reduced_state(model, q_t=q_t))
+        idx = _true_state_map(model)[0]
+        self.log_q.append(np.asarray(sd.GetODE2Coordinates())[idx])
+        self.log_v.append(q_t[idx])
         # the first sampling instant after t (also after a step-size cut)
         self.next_t += self.h * (math.floor((t - self.next_t) / self.h + 1e-9) + 1)
+
+    def true_states(self, model) -> np.ndarray:
+        """:func:`true_reduced_state` at every sample (rows), from the raw log."""
+        idx, sign = _true_state_map(model)
+        out = np.full((len(self.log_q), 2 * len(idx) + 2), np.nan)
+        if self.log_q:
+            out[:, 0:-2:2] = sign * np.asarray(self.log_q)
+            out[:, 1:-2:2] = sign * np.asarray(self.log_v)
+        return out
 
     def held_on(self, t_grid, values):
         """The sampled values held (zero-order) onto a time grid."""
@@ -133,7 +144,7 @@ def simulate_detailed_case(params: VehicleParams, settings: RunSettings, design=
             res.channels[f"u_applied{j + 1}"] = uapp[:, j]
         for d in range(n_d):
             res.channels[f"damper{d + 1}_demand"] = demand[:, d]
-        true = hook.held_on(t_abs, hook.log_true)
+        true = hook.held_on(t_abs, hook.true_states(model))
         for i, name in enumerate(design.model.states):
             res.channels[f"est_{name}"] = xhat[:, i]
             if np.isfinite(true[:, i]).all():

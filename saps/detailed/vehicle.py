@@ -492,6 +492,7 @@ class DetailedModel:
     _J_sensor: Any = field(default=None, repr=False)
     _ffrf: dict = field(default_factory=dict, repr=False)
     _damper_force: Any = field(default=None, repr=False)
+    _damper_map: Any = field(default=None, repr=False)
 
     @property
     def _rail(self):
@@ -538,9 +539,9 @@ class DetailedModel:
         if f.shape != (len(self.dampers),) or not math.isfinite(f.sum()):
             raise SapsInputError("need one finite force per damper", key="forces",
                                  value=f.tolist(), allowed=f"{len(self.dampers)} finite values")
-        set_par = self.mbs.SetObjectParameter
-        for o, fi in zip(self.dampers, f.tolist()):
-            set_par(o, "force", -fi)             # ConnectorSpringDamper: force > 0 is tension
+        # virtual power f . v_P with v_P = J q_t: generalised forces J^T f
+        self.mbs.SetObjectParameter(self.objects["semi_active_forces"], "forceVector",
+                                    self._damper_map @ f)
         self._damper_force = f
 
     def damper_forces(self) -> np.ndarray:
@@ -1049,6 +1050,17 @@ def build_detailed(params: VehicleParams, carbody=None, *, speed: float, track_p
                 damping=c_prim, force=0.0))
             O[f"primary_damper_{j + 1}{s}"] = od
             model.dampers.append(od)
+    if semi_active:
+        # The semi-active forces enter as one generalised force vector J^T f on
+        # the bogie and wheelset coordinates (J: the damper elongation speeds at
+        # the nominal geometry, the map the controller reads the speeds with):
+        # one parameter update per step instead of eight (the hook's largest
+        # cost after the controller).  The connectors above stay, force-free,
+        # for the damper speed sensors.  Tested against the passive connector
+        # damper (tests/test_detailed_vehicle.py).
+        O["semi_active_forces"] = mbs.AddObject(eii.ObjectGenericODE2(
+            nodeNumbers=[N[f"bogie{i + 1}"] for i in range(2)] + [N[f"wheelset{j + 1}"] for j in range(4)],
+            forceVector=[0.0] * (6 * 6)))
 
     # ---------------------------------------------------------------- secondary suspension
     sp = p.secondary
@@ -1156,6 +1168,15 @@ def build_detailed(params: VehicleParams, carbody=None, *, speed: float, track_p
     model.coords = tuple(names[i] for i in range(n_ode2))
     model.groups = _groups(model.coords)
     model._J_damper, model._J_sensor = _kinematic_maps(model, cnodes, X_axle, X_bogie)
+    if semi_active:
+        cols = np.concatenate([mbs.GetNodeODE2Index(N[nm]) + np.arange(6) for nm in
+                               ("bogie1", "bogie2", "wheelset1", "wheelset2", "wheelset3",
+                                "wheelset4")])
+        outside = np.delete(model._J_damper, cols, axis=1)
+        if np.any(outside != 0):
+            raise RuntimeError("internal: a damper speed depends on coordinates outside "
+                               "the bogies and wheelsets")
+        model._damper_map = np.ascontiguousarray(model._J_damper[:, cols].T)   # 36 x 8
 
     _static_equilibrium(model)
     model.build_time_s = _time.perf_counter() - wall0
@@ -1460,14 +1481,19 @@ def simulate_detailed(model: DetailedModel, duration: float, dt: float = 1e-3, *
         model.set_damper_forces(np.zeros(len(model.dampers)))
 
     f_log = []
+    hook_error: list = []          # (time, exception) raised inside the pre-step function
     start_of_step = exu.ConfigurationType.StartOfStep
     if step_hook is not None or model.semi_active:
         def pre_step(mbs_, t):
             # Exudyn passes the time at the END of the coming step; the state is
             # the one at its start: give the hook that time (the sampling instant)
             t0 = mbs_.systemData.GetTime(start_of_step)
-            if step_hook is not None:
-                step_hook(t0, model)
+            try:
+                if step_hook is not None:
+                    step_hook(t0, model)
+            except BaseException as exc:      # Exudyn would only say "user function failed"
+                hook_error.append((t0, exc))
+                return False                  # stops the time integration
             if model.semi_active:
                 f_log.append((t0, model._damper_force))   # replaced, never changed in place
             return True
@@ -1498,6 +1524,12 @@ def simulate_detailed(model: DetailedModel, duration: float, dt: float = 1e-3, *
             mbs.SetPreStepUserFunction(0)
     t_fail = float(mbs.systemData.GetTime())
     wall = _time.perf_counter() - wall0
+    if hook_error:
+        t_err, exc = hook_error[0]
+        if not isinstance(exc, Exception):
+            raise exc                         # KeyboardInterrupt, SystemExit: not a failure
+        raise SimulationError(f"detailed model: the step hook raised {type(exc).__name__}: {exc}",
+                              time=t_err) from exc
 
     S = model.sensors
     data = {k: np.asarray(mbs.GetSensorStoredData(s)) for k, s in S.items()}
