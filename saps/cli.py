@@ -340,7 +340,7 @@ def cmd_calibrate(args):
         _emit_json({**r.to_json(), "vehicle": p.source, "written_to": args.write})
         return 0
     print(f"beam calibration against the FE car-body (rigid motion constrained, converter rigid, "
-          f"FE modal damping {args.fe_damping:g}, {args.duration:g} s):")
+          f"FE modal damping {r.settings['fe_damping']:g}, {args.duration:g} s):")
     print(f"  xi_1 = {r.xi1:.4f}   (vehicle file {p.carbody.bending_damping_ratio:g})")
     print(f"  H_cb = {r.hcb:.3f} m (vehicle file {p.carbody.neutral_axis_height:g} m)")
     print(f"  {'channel':>12} {'NRMSE':>7} {'RMS ratio':>10} {'PSD log err':>12}")
@@ -619,8 +619,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = add("calibrate", "fit xi_1 and H_cb of the beam to the FE car-body (Sec. 3.2.2)",
              cmd_calibrate)
-    sp.add_argument("--fe-damping", type=float, default=0.02, metavar="ZETA",
-                    help="modal damping of the FE modes (assumed; default 0.02)")
+    sp.add_argument("--fe-damping", type=float, default=None, metavar="ZETA",
+                    help="modal damping of the FE modes (assumed; default: the detailed "
+                         "plant's, carbody.bending_damping_ratio)")
     sp.add_argument("--duration", type=float, default=60.0, metavar="S")
     sp.add_argument("--seed", type=int, default=1, metavar="N")
     sp.add_argument("--write", metavar="FILE", help="write a vehicle file with the fitted values")

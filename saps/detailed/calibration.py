@@ -23,9 +23,10 @@ grid of both).
 
 The FE car-body is used with the converter rigidly attached, because the
 7-DOF models lump the converter into the car-body (``carbody.mass``,
-``carbody.bending_frequency``).  The FE modal damping is an assumption
-(``fe_damping``, 2 % by default): the paper does not give the damping of its
-FE modes.
+``carbody.bending_frequency``).  The FE modal damping is an assumption (the
+paper does not give the damping of its FE modes); by default it is the one
+the detailed plant gives every flexible mode, ``carbody.bending_damping_ratio``,
+so that the fitted beam describes the plant saps actually runs.
 """
 
 from __future__ import annotations
@@ -82,7 +83,7 @@ def _forces(n, fs, seed, rms_z, rms_x, cutoff=20.0):
     return rms_z * w[0], rms_x * w[1]
 
 
-def calibrate_beam(params: VehicleParams, carbody=None, *, fe_damping: float = 0.02,
+def calibrate_beam(params: VehicleParams, carbody=None, *, fe_damping: float | None = None,
                    duration: float = 60.0, fs: float = 1000.0, seed: int = 1,
                    force_rms=(10e3, 5e3), xi_grid=None, hcb_grid=None) -> CalibrationResult:
     """Fit xi_1 and H_cb of the beam to the FE car-body (see the module docstring).
@@ -92,12 +93,15 @@ def calibrate_beam(params: VehicleParams, carbody=None, *, fe_damping: float = 0
     carbody : CarbodyModes, optional
         FE car-body modes with the converter rigidly attached (default:
         ``carbody_modes(params, converter="rigid")``).
-    fe_damping : float
-        Modal damping ratio of every FE mode (assumed).
+    fe_damping : float, optional
+        Modal damping ratio of every FE mode (assumed); default
+        ``carbody.bending_damping_ratio``, the detailed plant's.
     force_rms : (float, float)
         RMS of the vertical force per bogie and of the longitudinal force per
         yaw-damper mount [N].
     """
+    if fe_damping is None:
+        fe_damping = params.carbody.bending_damping_ratio
     if not (0 < fe_damping < 1):
         raise SapsInputError("FE modal damping must be in (0, 1)", key="--fe-damping",
                              value=fe_damping, allowed="0 < zeta < 1")
