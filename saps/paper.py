@@ -50,19 +50,16 @@ WHY_TEXT = (
 
 
 def _match_modes(paper_hz, modes):
-    """One model mode per paper mode at most, each used once: the assignment
-    with the smallest sum of relative frequency deviations (None where the
-    model has fewer modes than the paper)."""
-    from itertools import permutations
-    n = min(len(paper_hz), len(modes))
-    best, best_cost = [None] * len(paper_hz), np.inf
-    for slots in permutations(range(len(paper_hz)), n):
-        for chosen in permutations(range(len(modes)), n):
-            cost = sum(abs(modes[c]["frequency_hz"] / paper_hz[s] - 1) for s, c in zip(slots, chosen))
-            if cost < best_cost:
-                best_cost, best = cost, [None] * len(paper_hz)
-                for s, c in zip(slots, chosen):
-                    best[s] = modes[c]
+    """One model mode per paper mode at most, each used once: the closest
+    pair (relative frequency deviation) first, then the next closest among
+    the rest (None where the model has fewer modes than the paper)."""
+    pairs = sorted((abs(m["frequency_hz"] / fp - 1), i, k)
+                   for i, fp in enumerate(paper_hz) for k, m in enumerate(modes))
+    best, used = [None] * len(paper_hz), set()
+    for _, i, k in pairs:
+        if best[i] is None and k not in used:
+            best[i] = modes[k]
+            used.add(k)
     return best
 
 
@@ -259,14 +256,18 @@ def build_report(run_dir: Path, out: Path, vehicle=None) -> Path:
         for png in sorted((run_dir / "figures").glob("fig3_*.png")):
             rep.image(png, f"Fig. 3: coupled car-body bending mode of the {plant} model ({png.stem})")
         det = modes.get(plant if plant == "detailed" else "coupling", [])
+        # vertical bending (the participation counts every flexible coordinate,
+        # so breathing, torsion and lateral bending are told apart by the label)
         bend = [m for m in det if m["participation"].get("carbody_bending", 0) >= 0.1
-                and 6 <= m["frequency_hz"] <= 14]
+                and 6 <= m["frequency_hz"] <= 14 and "bending" in m["label"]
+                and "lateral bending" not in m["label"]]
         for k, (fp, best) in enumerate(zip(PAPER["modes_hz"], _match_modes(PAPER["modes_hz"], bend))):
             comps.append(Comparison(
                 f"coupled bending mode {k + 1}", fp, best["frequency_hz"] if best else None, "Hz",
                 0.03, True, best["label"] if best else
-                f"not found: the model has {len(bend)} mode(s) with >= 10 % bending in 6-14 Hz, "
-                "each matched to one paper mode"))
+                f"not found: the model has {len(bend)} vertical-bending mode(s) (>= 10 % "
+                "bending) in 6-14 Hz, each matched to one paper mode, closest first",
+                missing="not found"))
     # Fig. 4
     for name, cfg in studies.items():
         kind = cfg["kind"]

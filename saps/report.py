@@ -47,6 +47,7 @@ class Comparison:
     tolerance: float = 0.0
     relative: bool = False
     note: str = ""
+    missing: str = "not computed"      # the verdict when ``saps`` is None
 
     @property
     def within(self) -> bool | None:
@@ -117,7 +118,7 @@ class HtmlReport:
         self.n_tables += 1
         rows = []
         for c in items:
-            mark = {True: "within", False: "outside", None: "not computed"}[c.within]
+            mark = {True: "within", False: "outside", None: c.missing}[c.within]
             css = {True: "ok", False: "out", None: ""}[c.within]
             rows.append(f'<tr class="{css}"><td class="l">{html.escape(c.quantity)}</td>'
                         f"<td>{_fmt(c.paper)} {html.escape(c.unit)}</td>"
@@ -130,7 +131,7 @@ class HtmlReport:
                            [[c.quantity, f"{_fmt(c.paper)} {c.unit}",
                              f"{_fmt(c.saps)} {c.unit}" if c.saps is not None else "–",
                              c.tolerance_text(),
-                             {True: "within", False: "outside", None: "not computed"}[c.within]]
+                             {True: "within", False: "outside", None: c.missing}[c.within]]
                             for c in items]))
         self.parts.append(
             f"<table><caption>Table {self.n_tables}. {html.escape(caption)} ({n_in} of "

@@ -72,3 +72,53 @@ def test_each_model_mode_is_matched_to_one_paper_mode_at_most():
     five = [{"frequency_hz": f} for f in (13.0, 9.0, 11.9, 7.9, 10.8)]
     assert [m["frequency_hz"] for m in _match_modes((8.0, 8.8, 10.9, 11.8), five)] == \
         [7.9, 9.0, 10.8, 11.9]
+    # the natural pairs win over a forced match of every model mode
+    three = [{"frequency_hz": f} for f in (10.73, 11.85, 13.62)]
+    assert [m and m["frequency_hz"] for m in _match_modes((8.0, 8.8, 10.9, 11.8), three)] == \
+        [None, 13.62, 10.73, 11.85]
+
+
+PAPER_SCRIPT = """
+import sys
+from pathlib import Path
+from saps.paper import load_studies, run_paper
+st = load_studies()
+sub = {"fig15_speed_sweep": {**st["fig15_speed_sweep"], "speeds": [150, 170, 190, 210, 230, 250],
+                             "seed_speeds": [230], "controllers": ["passive", "Q2"]}}
+run_paper(Path(sys.argv[1]), plant="coupling", duration=8.0, seeds=(1, 2), studies=sub,
+          progress=False, jobs=1)
+"""
+
+
+def test_paper_run_killed_then_rerun_keeps_the_finished_cases(tmp_path):
+    """`saps paper` is resumable: SIGKILL in the middle of its sweep, then the
+    same run again does only the missing cases and leaves the others alone."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from saps.store import ResultStore
+    proc = subprocess.Popen([sys.executable, "-c", PAPER_SCRIPT, str(tmp_path)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    cases = tmp_path / "store" / "cases"
+    t0 = time.monotonic()
+    while not (cases.is_dir() and len(list(cases.glob("*.json"))) >= 3):
+        assert proc.poll() is None, proc.stderr.read()
+        assert time.monotonic() - t0 < 60, "no cases written"
+        time.sleep(0.01)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=10)
+    done = {p.name: p.stat().st_mtime_ns for p in cases.glob("*.json")}
+    assert 3 <= len(done) < 14 and not (tmp_path / "paper.json").exists()
+    st = load_studies()
+    sub = {"fig15_speed_sweep": {**st["fig15_speed_sweep"], "speeds": [150, 170, 190, 210, 230, 250],
+                                 "seed_speeds": [230], "controllers": ["passive", "Q2"]}}
+    r = run_paper(tmp_path, plant="coupling", duration=8.0, seeds=(1, 2), studies=sub,
+                  progress=False, jobs=1)
+    assert r["n_cases"] == 6 * 2 + 2 and r["sweep"].skipped == len(done)
+    assert r["sweep"].ran == r["n_cases"] - len(done) and r["sweep"].failed == 0
+    for name, mtime in done.items():                 # finished cases were not rewritten
+        assert (cases / name).stat().st_mtime_ns == mtime
+    assert ResultStore(tmp_path / "store").report()["complete"]
+    assert (tmp_path / "paper.json").exists()
