@@ -250,7 +250,7 @@ def cmd_tune(args):
         raise SapsInputError("duration too short", key="--duration", value=args.duration,
                              allowed=">= 5 s")
     tuner = Tuner(p, TuneSettings(preset=args.preset, model=args.model, seeds=seeds,
-                                  duration=args.duration))
+                                  duration=args.duration, design_model=args.design_model))
     result = tuner.run()
     result["check_other_speeds"] = tuner.check_speeds(result["weights"])
     if args.write:
@@ -258,10 +258,13 @@ def cmd_tune(args):
     if args.json:
         _emit_json(result)
         return 0
+    def f(x, fmt, scale=1.0):                 # None: an infeasible design (see its note)
+        return "-" if x is None else format(x / scale, fmt)
     for st in result["steps"]:
         w = ", ".join(f"{k}={v:.3g}" for k, v in st["weights"].items()) or "passive"
-        print(f"{st['step']:>26}  {w:48s} cost {st['cost']:.3f}  front {st['ratio_front']:.3f} "
-              f"centre {st['ratio_centre']:.3f}  peak {st['peak_force_n'] / 1e3:.2f} kN")
+        print(f"{st['step']:>26}  {w:48s} cost {f(st['cost'], '.3f')}  front "
+              f"{f(st['ratio_front'], '.3f')} centre {f(st['ratio_centre'], '.3f')}  peak "
+              f"{f(st['peak_force_n'], '.2f', 1e3)} kN" + (f"  ({st['note']})" if st["note"] else ""))
     r = result["result"]
     print(f"{args.preset}-tuned: {result['weights']}: N_MVz front {100 * (r['ratio_front'] - 1):+.0f}%, "
           f"centre {100 * (r['ratio_centre'] - 1):+.0f}%, peak force {r['peak_force_n'] / 1e3:.2f} kN")
@@ -279,10 +282,14 @@ def _store_tuned(result, args):
     data = tomllib.loads(TUNED_FILE.read_text()) if TUNED_FILE.exists() else {}
     presets = data.get("preset", {})
     r = result["result"]
-    presets[f"{args.preset}-tuned"] = {
+    name = getattr(args, "name", None) or f"{args.preset}-tuned"
+    presets[name] = {
         "weights": result["weights"],
-        "command": f"saps tune --preset {args.preset} --model {args.model} --seeds {args.seeds} "
-                   f"--duration {args.duration:g} --write",
+        "command": f"saps tune --preset {args.preset} --model {args.model} "
+                   + (f"--design-model {dm} " if (dm := getattr(args, "design_model", None)) else "")
+                   + f"--seeds {args.seeds} --duration {args.duration:g} "
+                   + (f"--name {name} " if getattr(args, "name", None) else "") + "--write",
+        "tuned_on": result.get("settings", {}).get("model", args.model),
         "ratio_front": r["ratio_front"], "ratio_centre": r["ratio_centre"],
         "peak_force_n": r["peak_force_n"], "saps_version": __version__}
     lines = ["# LQG weight presets found by `saps tune` (the paper's procedure, §4-5.1).",
@@ -291,6 +298,8 @@ def _store_tuned(result, args):
     for name, e in sorted(presets.items()):
         lines.append(f'[preset."{name}"]')
         lines.append(f'command = "{e["command"]}"')
+        if "tuned_on" in e:
+            lines.append(f'tuned_on = "{e["tuned_on"]}"')
         for k in ("ratio_front", "ratio_centre", "peak_force_n"):
             lines.append(f"{k} = {float(e[k]):.6g}")
         lines.append(f'saps_version = "{e["saps_version"]}"')
@@ -553,11 +562,17 @@ def build_parser() -> argparse.ArgumentParser:
     sp = add("tune", "tune Q1/Q2 weights by the paper's procedure (one at a time, then combine)",
              cmd_tune)
     sp.add_argument("--preset", choices=("Q1", "Q2"), default="Q2")
-    sp.add_argument("--model", default="coupling", help="plant: coupling or classic")
+    sp.add_argument("--model", default="coupling",
+                    help="tuning plant: coupling, classic or detailed")
+    sp.add_argument("--design-model", default=None,
+                    help="model the LQG is designed on (default: the plant if reduced, "
+                         "else coupling)")
     sp.add_argument("--seeds", default="1,2,3", metavar="N,N,...")
     sp.add_argument("--duration", type=float, default=30.0, metavar="S")
     sp.add_argument("--write", action="store_true",
-                    help="store the result as PRESET-tuned in models/controllers.toml")
+                    help="store the result as PRESET-tuned (or --name) in models/controllers.toml")
+    sp.add_argument("--name", default=None, metavar="NAME",
+                    help="preset name for --write (default PRESET-tuned)")
     sp.add_argument("--json", action="store_true")
 
     sp = add("track", "synthesize a vertical track profile and write it as CSV", cmd_track)

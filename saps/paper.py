@@ -328,7 +328,7 @@ def build_report(run_dir: Path, out: Path, vehicle=None) -> Path:
                                             note="paper weights" if "tuned" not in c else "tuned weights"))
                 peak = r[0]["dampers"]["max_force_overall_n"]
                 comps.append(Comparison(f"peak damper force {c}", PAPER["peak_force_n"], peak, "N",
-                                        PAPER["peak_force_n"], note="paper: below 5 kN"))
+                                        note="paper: below 5 kN at 230 km/h", upper_bound=True))
             # Fig. 12 / 13: time windows
             fig, axes = plt.subplots(2, 1, figsize=(9, 6))
             for c in ("passive", "Q1", "Q2", "Q2-tuned"):

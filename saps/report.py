@@ -48,15 +48,20 @@ class Comparison:
     relative: bool = False
     note: str = ""
     missing: str = "not computed"      # the verdict when ``saps`` is None
+    upper_bound: bool = False          # the paper gives a limit: within means saps <= paper
 
     @property
     def within(self) -> bool | None:
         if self.saps is None:
             return None
+        if self.upper_bound:
+            return self.saps <= self.paper
         tol = self.tolerance * abs(self.paper) if self.relative else self.tolerance
         return abs(self.saps - self.paper) <= tol
 
     def tolerance_text(self) -> str:
+        if self.upper_bound:
+            return f"<= {_fmt(self.paper)} {self.unit}".strip()
         return f"±{100 * self.tolerance:g} %" if self.relative else f"±{self.tolerance:g} {self.unit}".strip()
 
 

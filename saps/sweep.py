@@ -10,7 +10,10 @@
   Dask cluster (``scheduler=ADDRESS``), writes each case as soon as it is
   done (see :mod:`saps.store`), shows a progress bar (tqdm, on stderr, only
   on a terminal), and stops cleanly on Ctrl-C / SIGTERM keeping every
-  finished case.  Rerunning the same sweep computes only what is missing.
+  finished case: the cases already running finish and are stored (at most
+  one per worker plus one queued), the others are not started; a second
+  Ctrl-C stops at once.  Rerunning the same sweep computes only what is
+  missing.
 
 Plant models are looked up by name in a registry (:func:`register_plant`):
 ``classic`` and ``coupling`` run :func:`saps.simulate.simulate`; ``detailed``
@@ -638,20 +641,43 @@ def _run_pool(todo, params, digest, jobs, done, max_restarts: int = 2) -> int:
     while pending:
         ex = cf.ProcessPoolExecutor(max_workers=min(jobs, len(pending)), mp_context=ctx,
                                     initializer=_worker_init)
-        broken, futs, broken_exc = [], {}, None
+        broken, futs, broken_exc, handled = [], {}, None, set()
+
+        def collect(fut):
+            nonlocal broken_exc
+            handled.add(fut)
+            cid, c = futs[fut]
+            try:
+                out = fut.result()
+            except cf.process.BrokenProcessPool as exc:
+                broken.append((cid, c))
+                broken_exc = exc
+                return
+            except Exception as exc:  # noqa: BLE001 (pickling errors etc.)
+                out = _failed_outside(c, digest, exc, "the worker could not run the case")
+            done(out, cid)
         try:
             futs = {ex.submit(run_case, c, params): (cid, c) for cid, c in pending}
             for fut in cf.as_completed(futs):
-                cid, c = futs[fut]
-                try:
-                    out = fut.result()
-                except cf.process.BrokenProcessPool as exc:
-                    broken.append((cid, c))
-                    broken_exc = exc
-                    continue
-                except Exception as exc:  # noqa: BLE001 (pickling errors etc.)
-                    out = _failed_outside(c, digest, exc, "the worker could not run the case")
-                done(out, cid)
+                collect(fut)
+        except KeyboardInterrupt:
+            # Ctrl-C / SIGTERM: cancel what has not started and let the running
+            # cases (at most one per worker, plus one queued) finish and be
+            # stored.  Terminating a worker instead can kill it in the middle of
+            # sending its result, which leaves a partial message in the result
+            # pipe and hangs the executor for good (seen once in the test suite).
+            for f in futs:
+                f.cancel()
+            try:
+                for fut in cf.as_completed([f for f in futs if f not in handled and not f.cancelled()]):
+                    if not fut.cancelled():
+                        collect(fut)
+            except KeyboardInterrupt:          # a second one: stop at once
+                _kill_pool(ex)
+                ex.shutdown(wait=False, cancel_futures=True)
+                raise
+            ex.shutdown(wait=True)
+            raise
         except BaseException:
             for f in futs:
                 f.cancel()

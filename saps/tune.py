@@ -13,8 +13,12 @@
 Objective: mean over track seeds of the N_MVz ratio to the passive vehicle
 at the car-body front and centre, at the tuning speed (230 km/h), with the
 peak semi-active damper force kept below ``force_limit`` (5 kN, §5.1) by a
-penalty.  The function evaluations are closed-loop reduced-model runs
-(:func:`saps.simulate.simulate`).
+penalty.  The function evaluations are closed-loop runs on the tuning
+plant: a reduced model (:func:`saps.simulate.simulate`; it is then also the
+design model) or the detailed Exudyn model
+(:func:`saps.detailed.closed_loop.simulate_detailed_case`, the controller
+designed on ``design_model``), which is what issue 5 asks of the tuned
+presets: re-tuned on the detailed plant if that helps.
 """
 
 from __future__ import annotations
@@ -37,7 +41,8 @@ FORCE_LIMIT = 5000.0                             # N, peak damper force (§5.1)
 @dataclass
 class TuneSettings:
     preset: str = "Q2"
-    model: str = "coupling"                      # plant (and design model)
+    model: str = "coupling"                      # tuning plant: coupling, classic, detailed
+    design_model: str | None = None              # default: the plant if reduced, else coupling
     speed: float = 230 / 3.6                     # where the objective is evaluated
     design_speed: float = 230 / 3.6              # Kalman noise model; gains fixed over speed
     seeds: tuple = (1, 2, 3)
@@ -58,8 +63,10 @@ class Evaluation:
     note: str = ""
 
     def to_json(self):
-        return {"weights": self.weights, "cost": self.cost, "ratio_front": self.ratio_front,
-                "ratio_centre": self.ratio_centre, "peak_force_n": self.peak_force,
+        def num(x):                 # an infeasible design has cost inf: JSON has no inf
+            return float(x) if np.isfinite(x) else None
+        return {"weights": self.weights, "cost": num(self.cost), "ratio_front": num(self.ratio_front),
+                "ratio_centre": num(self.ratio_centre), "peak_force_n": num(self.peak_force),
                 "feasible": self.feasible, "note": self.note}
 
 
@@ -75,20 +82,32 @@ class Tuner:
         if self.settings.preset not in STRUCTURES:
             raise SapsInputError("unknown tuning preset", key="--preset", value=self.settings.preset,
                                  allowed=", ".join(STRUCTURES))
-        if self.settings.model not in ("coupling", "classic"):
-            raise SapsInputError("tuning plant not available", key="--model",
-                                 value=self.settings.model,
-                                 allowed="coupling, classic (the detailed plant comes with issue 5)")
+        if self.settings.model not in ("coupling", "classic", "detailed"):
+            raise SapsInputError("unknown tuning plant", key="--model", value=self.settings.model,
+                                 allowed="coupling, classic, detailed")
+        dm = self.settings.design_model
+        if dm is None:
+            dm = self.settings.model if self.settings.model != "detailed" else "coupling"
+        if dm not in ("coupling", "classic"):
+            raise SapsInputError("unknown design model", key="--design-model", value=dm,
+                                 allowed="coupling, classic")
+        self.design_model = dm
 
     def _run_settings(self, seed):
         s = self.settings
         return RunSettings(model=s.model, speed=s.speed, duration=s.duration, seed=seed)
 
+    def _simulate(self, seed, design=None):
+        if self.settings.model == "detailed":
+            from .detailed.closed_loop import simulate_detailed_case
+            return simulate_detailed_case(self.params, self._run_settings(seed), design=design)
+        return simulate(self.params, self._run_settings(seed), design=design)
+
     def passive(self, seed):
         if seed not in self._passive:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                self._passive[seed] = evaluate(simulate(self.params, self._run_settings(seed)))["nmvz"]
+                self._passive[seed] = evaluate(self._simulate(seed))["nmvz"]
         return self._passive[seed]
 
     def evaluate(self, weights: dict, step: str) -> Evaluation:
@@ -106,14 +125,15 @@ class Tuner:
         if not weights:
             return Evaluation({}, 1.0, 1.0, 1.0, 0.0, True, "passive")
         try:
-            design = design_lqg(self.params, weights, design_model=s.model, speed=s.design_speed)
+            design = design_lqg(self.params, weights, design_model=self.design_model,
+                                speed=s.design_speed)
         except ControllerDesignError as exc:
             return Evaluation(weights, np.inf, np.nan, np.nan, np.nan, False, str(exc))
         rf, rc, peak = [], [], 0.0
         for seed in s.seeds:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
-                res = simulate(self.params, self._run_settings(seed), design=design)
+                res = self._simulate(seed, design)
                 nm = evaluate(res)["nmvz"]
             ref = self.passive(seed)
             rf.append(nm["front"] / ref["front"])
@@ -180,7 +200,8 @@ class Tuner:
             current, best = self._descent(current, STRUCTURES["Q1"], "Q2 combine (car-body)")
         return {"preset": self.settings.preset, "weights": dict(sorted(current.items())),
                 "result": best.to_json(), "one_at_a_time": single, "steps": self.log,
-                "settings": {"model": self.settings.model, "speed_kmh": self.settings.speed * 3.6,
+                "settings": {"model": self.settings.model, "design_model": self.design_model,
+                             "speed_kmh": self.settings.speed * 3.6,
                              "seeds": list(self.settings.seeds), "duration_s": self.settings.duration,
                              "force_limit_n": self.settings.force_limit, "R": 1e-4}}
 

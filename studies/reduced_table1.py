@@ -18,7 +18,8 @@ from saps.control import design_lqg, resolve_controller
 from saps.params import load_vehicle
 from saps.simulate import RunSettings, damper_statistics, evaluate, simulate
 
-CONTROLLERS = ("cz", "ctheta", "q", "tz", "ttheta", "Q1", "Q2", "Q1-tuned", "Q2-tuned")
+CONTROLLERS = ("cz", "ctheta", "q", "tz", "ttheta", "Q1", "Q2", "Q1-tuned-coupling",
+               "Q2-tuned-coupling", "Q1-tuned", "Q2-tuned")
 # Table 1 of the paper (FMBS plant), as printed: the row order is
 # 1-8 Hz for cz, ctheta, q, tz, ttheta, Q1, Q2, then 8-16 Hz for the same
 # (our reading of the garbled text row; the car-front row is missing).

@@ -28,7 +28,8 @@ def runs(p):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         out["passive"] = evaluate(simulate(p, s))
-        for name in ("cz", "q", "tz", "ttheta", "Q1", "Q2", "Q1-tuned", "Q2-tuned"):
+        for name in ("cz", "q", "tz", "ttheta", "Q1", "Q2", "Q1-tuned-coupling",
+                     "Q2-tuned-coupling"):
             d = design_lqg(p, resolve_controller(name), name=name)
             r = simulate(p, s, design=d)
             out[name] = {**evaluate(r), "dampers": damper_statistics(r, p)}
@@ -45,8 +46,9 @@ def ratio(runs, name, pos="centre", band=None):
 
 def test_multi_mode_controllers_lower_nmvz(runs):
     assert ratio(runs, "Q1") < 0.8 and ratio(runs, "Q2") < 0.8
-    assert ratio(runs, "Q1-tuned") < 0.5 and ratio(runs, "Q2-tuned") < 0.5
-    for name in ("Q1", "Q2", "Q1-tuned", "Q2-tuned"):
+    # the presets tuned on this plant (the Q1-tuned / Q2-tuned ones are tuned on the detailed one)
+    assert ratio(runs, "Q1-tuned-coupling") < 0.5 and ratio(runs, "Q2-tuned-coupling") < 0.5
+    for name in ("Q1", "Q2", "Q1-tuned-coupling", "Q2-tuned-coupling"):
         assert runs[name]["dampers"]["max_force_overall_n"] < 5000.0      # §5.1: below 5 kN
 
 

@@ -84,3 +84,26 @@ def test_divergence_is_reported_with_time(p):
         simulate_detailed(m, 0.5, track_profile=detailed_track(m, "chinese-ballastless", 0.5),
                           step_hook=bad_hook)
     assert exc.value.time is not None and 0.2 <= exc.value.time <= 1.1
+
+
+def test_tuner_on_the_detailed_plant_scores_detailed_runs(p):
+    """`saps tune --model detailed`: the objective is the N_MVz ratio of
+    closed-loop runs on the detailed plant with the LQG designed on the
+    coupling model, computed here independently of the tuner."""
+    from saps.detailed.closed_loop import simulate_detailed_case
+    from saps.errors import SapsInputError
+    from saps.simulate import evaluate
+    from saps.tune import Tuner, TuneSettings
+    w = {"q": 3e6}
+    t = Tuner(p, TuneSettings(preset="Q1", model="detailed", seeds=(2,), duration=5.0))
+    assert t.design_model == "coupling"
+    ev = t.evaluate(w, "test")
+    s = RunSettings(model="detailed", speed=230 / 3.6, duration=5.0, seed=2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ref = evaluate(simulate_detailed_case(p, s))["nmvz"]
+        sa = evaluate(simulate_detailed_case(p, s, design=design_lqg(p, w, design_model="coupling")))["nmvz"]
+    assert ev.ratio_front == pytest.approx(sa["front"] / ref["front"], rel=1e-9)
+    assert ev.ratio_centre == pytest.approx(sa["centre"] / ref["centre"], rel=1e-9)
+    with pytest.raises(SapsInputError):
+        Tuner(p, TuneSettings(model="detailed", design_model="detailed"))

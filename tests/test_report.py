@@ -27,6 +27,10 @@ def test_comparison_verdicts():
     assert not Comparison("f", 11.8, 11.3, "Hz", 0.03, relative=True).within      # 4.2 %
     assert Comparison("dN", -74, -70, "%", 5).within and not Comparison("dN", -74, -60, "%", 5).within
     assert Comparison("x", 1.0, None).within is None
+    # a published limit ("below 5 kN"): within only at or below it
+    assert Comparison("F", 5000, 4999, "N", upper_bound=True).within
+    assert not Comparison("F", 5000, 5001, "N", upper_bound=True).within
+    assert Comparison("F", 5000, 1, "N", upper_bound=True).tolerance_text() == "<= 5000 N"
 
 
 def test_report_is_self_contained_html(tmp_path):
