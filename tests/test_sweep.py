@@ -37,13 +37,11 @@ SWEEP_SCRIPT = """
 import faulthandler, json, sys
 faulthandler.dump_traceback_later(35, exit=True)   # a hang shows where (stderr), then exits
 from saps.sweep import expand_cases, run_sweep
-cases = expand_cases(["coupling"], [200, 210, 220, 230, 240, 250, 260, 270], ["Q2"],
-                     duration=8.0)
+cases = expand_cases(["coupling"], list(range(200, 351, 10)), ["Q2"], duration=8.0)
 s = run_sweep(cases, sys.argv[1], jobs=int(sys.argv[2]), progress=False)
 print(json.dumps(s.to_json()))
 """
-KILL_CASES = expand_cases(["coupling"], [200, 210, 220, 230, 240, 250, 260, 270], ["Q2"],
-                          duration=8.0)
+KILL_CASES = expand_cases(["coupling"], list(range(200, 351, 10)), ["Q2"], duration=8.0)
 
 
 def _start(store: Path, jobs: int = 1) -> subprocess.Popen:
@@ -97,6 +95,9 @@ def test_sigkill_then_rerun_finishes_without_redoing_completed_cases(tmp_path):
 
 
 def test_sigterm_and_sigint_stop_cleanly_keeping_finished_cases(tmp_path):
+    # On a signal the cases already handed to the workers finish (up to ~5 with
+    # 2 workers: the running ones and the executor's call queue), so the sweep
+    # has enough cases that some are always left.
     for sig, jobs in ((signal.SIGTERM, 1), (signal.SIGINT, 2)):
         store = tmp_path / f"sweep{sig}"
         proc = _start(store, jobs=jobs)
@@ -107,7 +108,7 @@ def test_sigterm_and_sigint_stop_cleanly_keeping_finished_cases(tmp_path):
         assert time.monotonic() - t0 < 10, f"the sweep did not stop promptly: {err}"
         assert proc.returncode == 0, err
         s = json.loads(out.strip().splitlines()[-1])
-        assert s["interrupted"] and s["ok"] >= 1 and s["remaining"] >= 1
+        assert s["interrupted"] and s["ok"] >= 1 and s["remaining"] >= 1, (sig, jobs, s)
         assert s["ok"] + s["remaining"] == len(KILL_CASES)
         assert not list(store.rglob(".*.tmp"))
         rep = ResultStore(store).report()
