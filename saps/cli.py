@@ -249,6 +249,14 @@ def cmd_tune(args):
     if args.duration < 5:
         raise SapsInputError("duration too short", key="--duration", value=args.duration,
                              allowed=">= 5 s")
+    if args.name is not None:
+        import re
+        from .control import PAPER_PRESETS
+        if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}", args.name) or \
+                args.name in ("passive", *PAPER_PRESETS):
+            raise SapsInputError("bad preset name", key="--name", value=args.name,
+                                 allowed="letters, digits, _ . + - (up to 64), not passive or "
+                                         "a paper preset (" + ", ".join(PAPER_PRESETS) + ")")
     tuner = Tuner(p, TuneSettings(preset=args.preset, model=args.model, seeds=seeds,
                                   duration=args.duration, design_model=args.design_model))
     result = tuner.run()
