@@ -290,13 +290,14 @@ def _store_tuned(result, args):
     data = tomllib.loads(TUNED_FILE.read_text()) if TUNED_FILE.exists() else {}
     presets = data.get("preset", {})
     r = result["result"]
-    name = getattr(args, "name", None) or f"{args.preset}-tuned"
+    custom = getattr(args, "name", None)
+    name = custom or f"{args.preset}-tuned"
     presets[name] = {
         "weights": result["weights"],
         "command": f"saps tune --preset {args.preset} --model {args.model} "
                    + (f"--design-model {dm} " if (dm := getattr(args, "design_model", None)) else "")
                    + f"--seeds {args.seeds} --duration {args.duration:g} "
-                   + (f"--name {name} " if getattr(args, "name", None) else "") + "--write",
+                   + (f"--name {name} " if custom else "") + "--write",
         "tuned_on": result.get("settings", {}).get("model", args.model),
         "ratio_front": r["ratio_front"], "ratio_centre": r["ratio_centre"],
         "peak_force_n": r["peak_force_n"], "saps_version": __version__}

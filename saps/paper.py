@@ -82,7 +82,7 @@ def load_studies(folder: Path = STUDIES) -> dict:
         if "seed_speeds" in cfg:
             sp = cfg["seed_speeds"]
             ok = isinstance(sp, list) and all(isinstance(v, (int, float)) for v in sp)
-            if not ok or any(all(abs(v - w) > 1e-9 for w in _speeds(cfg["speeds"])) for v in sp):
+            if not ok or not all(_among(v, _speeds(cfg["speeds"])) for v in sp):
                 raise SapsInputError("seed_speeds must be a list of speeds of the study",
                                      source=str(f), key="seed_speeds", value=sp,
                                      allowed=f"a subset of speeds = {cfg['speeds']}")
@@ -90,6 +90,10 @@ def load_studies(folder: Path = STUDIES) -> dict:
     if not out:
         raise SapsInputError("no study configs (fig*.toml)", source=str(folder))
     return out
+
+
+def _among(v, speeds) -> bool:
+    return any(abs(v - w) < 1e-9 for w in speeds)
 
 
 def _speeds(spec):
@@ -109,8 +113,7 @@ def paper_cases(studies: dict, plant: str, duration: float, seeds, track: str, d
         seed_speeds = _speeds(cfg["seed_speeds"]) if "seed_speeds" in cfg else None
         for pl in plants:
             for v in _speeds(cfg["speeds"]):
-                every = all_seeds and (seed_speeds is None or
-                                       any(abs(v - w) < 1e-9 for w in seed_speeds))
+                every = all_seeds and (seed_speeds is None or _among(v, seed_speeds))
                 study_seeds = seeds if every else seeds[:1]
                 for c in cfg["controllers"]:
                     dms = [None] if c == "passive" else cfg.get("design_models", ["coupling"])

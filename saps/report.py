@@ -59,6 +59,10 @@ class Comparison:
         tol = self.tolerance * abs(self.paper) if self.relative else self.tolerance
         return abs(self.saps - self.paper) <= tol
 
+    @property
+    def verdict(self) -> str:
+        return {True: "within", False: "outside", None: self.missing}[self.within]
+
     def tolerance_text(self) -> str:
         if self.upper_bound:
             return f"<= {_fmt(self.paper)} {self.unit}".strip()
@@ -123,7 +127,7 @@ class HtmlReport:
         self.n_tables += 1
         rows = []
         for c in items:
-            mark = {True: "within", False: "outside", None: c.missing}[c.within]
+            mark = c.verdict
             css = {True: "ok", False: "out", None: ""}[c.within]
             rows.append(f'<tr class="{css}"><td class="l">{html.escape(c.quantity)}</td>'
                         f"<td>{_fmt(c.paper)} {html.escape(c.unit)}</td>"
@@ -135,8 +139,7 @@ class HtmlReport:
                            "within tolerance)", ["quantity", "paper", "saps", "tolerance", "verdict"],
                            [[c.quantity, f"{_fmt(c.paper)} {c.unit}",
                              f"{_fmt(c.saps)} {c.unit}" if c.saps is not None else "–",
-                             c.tolerance_text(),
-                             {True: "within", False: "outside", None: c.missing}[c.within]]
+                             c.tolerance_text(), c.verdict]
                             for c in items]))
         self.parts.append(
             f"<table><caption>Table {self.n_tables}. {html.escape(caption)} ({n_in} of "

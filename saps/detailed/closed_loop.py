@@ -49,9 +49,16 @@ def true_reduced_state(model, q=None, q_t=None) -> np.ndarray:
     q = np.asarray(sd.GetODE2Coordinates() if q is None else q)
     v = np.asarray(sd.GetODE2Coordinates_t() if q_t is None else q_t)
     idx, sign = _true_state_map(model)
-    out = np.full(2 * len(idx) + 2, np.nan)
-    out[0:-2:2] = sign * q[idx]
-    out[1:-2:2] = sign * v[idx]
+    return _reduced_layout(q[idx], v[idx], sign)
+
+
+def _reduced_layout(q_sub, v_sub, sign):
+    """Rigid coordinates and speeds (last axis: the order of ``_TRUE_STATE``,
+    any leading axes) interleaved into the reduced state order, q, q' = NaN."""
+    q_sub, v_sub = np.asarray(q_sub, float), np.asarray(v_sub, float)
+    out = np.full(q_sub.shape[:-1] + (2 * q_sub.shape[-1] + 2,), np.nan)
+    out[..., 0:-2:2] = sign * q_sub
+    out[..., 1:-2:2] = sign * v_sub
     return out
 
 
@@ -92,11 +99,9 @@ class SampledSAPSHook:
     def true_states(self, model) -> np.ndarray:
         """:func:`true_reduced_state` at every sample (rows), from the raw log."""
         idx, sign = _true_state_map(model)
-        out = np.full((len(self.log_q), 2 * len(idx) + 2), np.nan)
-        if self.log_q:
-            out[:, 0:-2:2] = sign * np.asarray(self.log_q)
-            out[:, 1:-2:2] = sign * np.asarray(self.log_v)
-        return out
+        if not self.log_q:
+            return np.full((0, 2 * len(idx) + 2), np.nan)
+        return _reduced_layout(self.log_q, self.log_v, sign)
 
     def held_on(self, t_grid, values):
         """The sampled values held (zero-order) onto a time grid."""

@@ -418,6 +418,12 @@ class _Rail:
         return z[i] + w * (z[i + 1] - z[i]), dz[i] + w * (dz[i + 1] - dz[i])
 
 
+#: the rigid bodies (6 coordinates each) the semi-active forces act on, in the
+#: order of the generalised force vector J^T f
+SEMI_ACTIVE_FORCE_BODIES = ("bogie1", "bogie2", "wheelset1", "wheelset2", "wheelset3",
+                            "wheelset4")
+
+
 class _RailHolder:
     """The current :class:`_Rail` of a model (see ``DetailedModel._rail_holder``)."""
 
@@ -1059,8 +1065,8 @@ def build_detailed(params: VehicleParams, carbody=None, *, speed: float, track_p
         # for the damper speed sensors.  Tested against the passive connector
         # damper (tests/test_detailed_vehicle.py).
         O["semi_active_forces"] = mbs.AddObject(eii.ObjectGenericODE2(
-            nodeNumbers=[N[f"bogie{i + 1}"] for i in range(2)] + [N[f"wheelset{j + 1}"] for j in range(4)],
-            forceVector=[0.0] * (6 * 6)))
+            nodeNumbers=[N[nm] for nm in SEMI_ACTIVE_FORCE_BODIES],
+            forceVector=[0.0] * (6 * len(SEMI_ACTIVE_FORCE_BODIES))))
 
     # ---------------------------------------------------------------- secondary suspension
     sp = p.secondary
@@ -1169,9 +1175,8 @@ def build_detailed(params: VehicleParams, carbody=None, *, speed: float, track_p
     model.groups = _groups(model.coords)
     model._J_damper, model._J_sensor = _kinematic_maps(model, cnodes, X_axle, X_bogie)
     if semi_active:
-        cols = np.concatenate([mbs.GetNodeODE2Index(N[nm]) + np.arange(6) for nm in
-                               ("bogie1", "bogie2", "wheelset1", "wheelset2", "wheelset3",
-                                "wheelset4")])
+        cols = np.concatenate([mbs.GetNodeODE2Index(N[nm]) + np.arange(6)
+                               for nm in SEMI_ACTIVE_FORCE_BODIES])
         outside = np.delete(model._J_damper, cols, axis=1)
         if np.any(outside != 0):
             raise RuntimeError("internal: a damper speed depends on coordinates outside "
