@@ -584,18 +584,30 @@ def cmd_scan(args):
         validate.speed_kmh("speed_kmh", v)
     wavelength = validate.positive("wavelength", args.wavelength, "m")
     amplitude = validate.positive("amplitude", args.amplitude, "m")
-    model = build_reduced(p, args.model)
-    rows = []
-    for v in speeds:
-        a = track_response(model, v / 3.6, wavelength, amplitude)
-        rows.append({"speed_kmh": float(v), "frequency_hz": float(v / 3.6 / wavelength),
-                     "front": float(a[0]), "centre": float(a[1]), "rear": float(a[2])})
+    note = ""
+    if args.model == "detailed":
+        # one linearisation at --at-speed (the creep damping ~ 1/V is the only speed
+        # dependence of the linearised model; the modes move by < 0.5 % over 150-350 km/h)
+        from .detailed.linear import harmonic_response
+        from .detailed.vehicle import build_detailed
+        at = validate.speed_kmh("at_speed", args.at_speed)
+        table = harmonic_response(build_detailed(p, speed=at / 3.6), np.asarray(speeds) / 3.6,
+                                  wavelength, amplitude)
+        note = f", linearised at {at:g} km/h"
+    else:
+        model = build_reduced(p, args.model)
+        table = [track_response(model, v / 3.6, wavelength, amplitude) for v in speeds]
+    rows = [{"speed_kmh": float(v), "frequency_hz": float(v / 3.6 / wavelength),
+             "front": float(a[0]), "centre": float(a[1]), "rear": float(a[2])}
+            for v, a in zip(speeds, table)]
     validate.finite_result(rows, "the harmonic response")
+    maxima = {pos: _local_maxima(speeds, [r[pos] for r in rows]) for pos in ("front", "centre")}
     if args.json:
         _emit_json({"model": args.model, "wavelength_m": wavelength,
-                    "amplitude_m": amplitude, "response": rows})
+                    "amplitude_m": amplitude, "response": rows, "local_maxima_kmh": maxima,
+                    **({"linearised_at_kmh": at} if args.model == "detailed" else {})})
         return 0
-    print(f"{args.model} model, harmonic track lambda = {wavelength:g} m, "
+    print(f"{args.model} model{note}, harmonic track lambda = {wavelength:g} m, "
           f"amplitude {amplitude:g} m: floor acceleration amplitude [m/s^2]")
     print(f"{'km/h':>7} {'f [Hz]':>7} {'front':>9} {'centre':>9} {'rear':>9}")
     for r in rows:
@@ -603,7 +615,15 @@ def cmd_scan(args):
               f"{r['centre']:9.4f} {r['rear']:9.4f}")
     peak = max(rows, key=lambda r: r["centre"])
     print(f"centre peak at {peak['speed_kmh']:g} km/h ({peak['frequency_hz']:.2f} Hz)")
+    for pos in ("front", "centre"):
+        print(f"{pos} local maxima at " + (", ".join(f"{v:g}" for v in maxima[pos]) or "none")
+              + " km/h")
     return 0
+
+
+def _local_maxima(x, y) -> list[float]:
+    """The x of the interior local maxima of y (a sample above both neighbours)."""
+    return [float(x[i]) for i in range(1, len(y) - 1) if y[i] > y[i - 1] and y[i] > y[i + 1]]
 
 
 def cmd_identify(args):
@@ -826,8 +846,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--json", action="store_true")
 
     sp = add("scan", "steady-state response to a harmonic track over speed", cmd_scan)
-    sp.add_argument("--model", choices=("classic", "coupling"), default="coupling")
+    sp.add_argument("--model", choices=("classic", "coupling", "detailed"), default="coupling")
     sp.add_argument("--speeds", dest="speed_kmh", default="150:350:5", metavar="A:B:STEP")
+    sp.add_argument("--at-speed", type=float, default=230.0, metavar="KMH",
+                    help="detailed model: the speed it is linearised at (default 230)")
     sp.add_argument("--wavelength", type=float, default=5.45, metavar="M")
     sp.add_argument("--amplitude", type=float, default=1e-3, metavar="M")
     sp.add_argument("--json", action="store_true")

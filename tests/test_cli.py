@@ -189,3 +189,22 @@ def test_detailed_modes_json(capsys):
             "bogie_longitudinal"} <= groups
     assert any(10 <= m["frequency_hz"] <= 13 and m["participation"]["carbody_bending"] > 0.2
                for m in data["modes"])
+
+
+def test_scan_detailed_json_peaks_near_230_and_is_linear_in_amplitude(capsys):
+    """`saps scan --model detailed`: the linearised detailed model on the 5.45 m
+    harmonic.  The paper's passive vehicle responds most near 230 km/h (Fig. 4,
+    §5.3); a linear model's response scales with the amplitude."""
+    out = {}
+    for amp in ("1e-3", "2e-3"):
+        code, text, _ = run(capsys, "scan", "--model", "detailed", "--speeds", "200:260:4",
+                            "--amplitude", amp, "--json")
+        assert code == 0
+        out[amp] = json.loads(text)
+    d = out["1e-3"]
+    assert d["linearised_at_kmh"] == 230.0
+    centre = [r["centre"] for r in d["response"]]
+    assert 220 <= d["response"][int(np.argmax(centre))]["speed_kmh"] <= 240
+    assert any(220 <= v <= 240 for v in d["local_maxima_kmh"]["centre"])
+    np.testing.assert_allclose([r["centre"] for r in out["2e-3"]["response"]],
+                               2 * np.asarray(centre), rtol=1e-9)
