@@ -293,6 +293,7 @@ class ReportContext:
     recs: dict
     rep: object
     comps: list = field(default_factory=list)
+    claims: list = field(default_factory=list)       # saps.claims.Claim
 
     @property
     def plant(self) -> str:
@@ -604,9 +605,21 @@ def _assumptions_section(ctx: ReportContext):
     rep.table(["key", "value", "status", "reason"], rows, "Assumed and external values", left_columns=4)
     rep.bullets(["Eq. 9: displacements in the stiffness terms; F_sz,2 uses Zt2; Y' in the link terms; K_t.",
                  "Eq. 4 with omega = 2 pi f.", "Eq. 18: last entry Lw theta_t2'.",
-                 "Track: Chinese ballastless spectrum plus a 5.45 m slab component (a1 = 0.1 mm, "
-                 "sine harmonics), not the paper's measured profile.",
+                 _track_text(ctx),
                  "Table A.1 is missing: the vehicle is the reconstructed set of parameters.md."])
+
+
+def _track_text(ctx: ReportContext) -> str:
+    """The track of the run, in words (the paper used a measured profile)."""
+    spec = ctx.meta.get("track", "vehicle")
+    if spec != "vehicle":
+        return f"Track: {spec}, not the paper's measured profile."
+    t = ctx.params.track
+    a = ", ".join(f"{1e3 * x:.3g}" for x in t.slab_amplitudes)
+    return (f"Track (the vehicle file's [track]): {t.spectrum} spectrum x {t.spectrum_scale:g} "
+            f"plus the {t.slab_length:g} m slab component (harmonics {a} mm, per-slab scatter "
+            f"{100 * t.slab_jitter:g} %), calibrated on the passive vehicle; not the paper's "
+            "measured profile.")
 
 
 def _summary_section(ctx: ReportContext, gaps: dict):
@@ -621,6 +634,13 @@ def _summary_section(ctx: ReportContext, gaps: dict):
     rep.paragraph(f"{len(comps)} published numbers compared: {verdicts or 'none'}. "
                   f"Plant: {ctx.plant}; {ctx.meta['duration_s']:g} s per case, seeds {ctx.seeds}.")
     rep.comparisons(comps)
+    if ctx.claims:
+        n_hold = sum(1 for c in ctx.claims if c.holds)
+        rep.paragraph(f"The paper's story, claim by claim: {n_hold} of {len(ctx.claims)} hold on "
+                      f"the {ctx.plant} plant (saps.claims; first seed).")
+        rep.table(["claim", "paper", "saps", "verdict"],
+                  [[c.statement, c.source, c.saps, c.verdict] for c in ctx.claims],
+                  "The paper's story, claim by claim", left_columns=3)
     missed = [c for c in comps if not c.within]
     if missed:
         rep.paragraph("Not reproduced, and why:")
@@ -722,6 +742,10 @@ def build_report(run_dir: Path, out: Path, vehicle=None) -> BuiltReport:
         SECTION_BUILDERS[cfg["kind"]](ctx, name, cfg)
     _calibration_section(ctx)
     _assumptions_section(ctx)
+    speed_studies = [cfg for cfg in meta["studies"].values() if cfg["kind"] == "nmvz_speed"]
+    if speed_studies:
+        from .claims import paper_claims
+        ctx.claims = paper_claims(ctx, _speeds(speed_studies[0]["speeds"]))
     _summary_section(ctx, gaps)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
