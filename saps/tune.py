@@ -9,6 +9,11 @@
    Q1 and kept at the largest value that costs at most 2 % more than Q1 on
    the tuning plant (see :meth:`Tuner._bogie_weight`), then the car-body
    weights refined again with the bogie weights in place.
+3. The paper's own weights (Q1 or Q2 of Eqs. 19-20) are evaluated on the
+   same plant; where they cost less than the result of 1-2 (a local optimum
+   of the coordinate descent), the car-body weights are refined from them
+   and the better of the two is the result.  The tuned preset is therefore
+   never worse than the paper's weights on the tuning plant.
 
 Objective: mean over track seeds of the N_MVz ratio to the passive vehicle
 at the car-body front and centre, at the tuning speed (230 km/h), with the
@@ -208,6 +213,14 @@ class Tuner:
                 single[name] = self._bogie_weight(q1, q1_cost, name, paper[name])
             current = {**q1, **{k: single[k] for k in ("tz", "ttheta") if single[k] > 0}}
             current, best = self._descent(current, STRUCTURES["Q1"], "Q2 combine (car-body)")
+        # the paper's own weights are a candidate too: the procedure can end in a local
+        # optimum worse than them on the tuning plant; then refine from the paper's weights
+        names = STRUCTURES[self.settings.preset]
+        own = {k: v for k, v in PAPER_PRESETS[self.settings.preset].items() if k in names and v > 0}
+        if self.evaluate(own, "paper's weights").cost < best.cost - 1e-4:
+            alt, alt_best = self._descent(own, STRUCTURES["Q1"], "from the paper's weights")
+            if alt_best.cost < best.cost:
+                current, best = alt, alt_best
         return {"preset": self.settings.preset, "weights": dict(sorted(current.items())),
                 "result": best.to_json(), "one_at_a_time": single, "steps": self.log,
                 "settings": {"model": self.settings.model, "design_model": self.design_model,
