@@ -229,10 +229,10 @@ def _modes_json(params, plant):
 # ---------------------------------------------------------------- report
 #: the reasons of what is not reproduced (docs/status.md, docs/detailed_modes.md)
 WHY = {
-    "modes_detailed": "the detailed model's only link from bogie bounce to the car-body bending "
-                      "is the air spring (coupling factor ~0.014); the 8.0 Hz bending + bogie "
-                      "bounce and 8.8 Hz bending + pitch + longitudinal modes were not reached "
-                      "in ~240 samples of 10 assumed parameters (docs/detailed_modes.md)",
+    "modes_detailed": "the detailed model's bogie-pitch + longitudinal mode near 8.8 Hz (8.69 Hz) "
+                      "has a car-body bending share of 0.10 only, so it is not counted as a "
+                      "bending mode; the changes that add bending to it take it out of the "
+                      "10.9 Hz mode (docs/detailed_modes.md, studies/mode_ablation.py)",
     "modes_reduced": "the 7-DOF models have a single car-body bending mode (the beam's first), "
                      "so at most one of the paper's four coupled bending modes can be matched; "
                      "the others need the converter and the shell structure of a detailed "
