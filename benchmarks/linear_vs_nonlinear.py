@@ -15,10 +15,16 @@ run), then times the command of the issue's target
 as a subprocess (whole command, and the run's own wall time).
 
 Run:  .venv/bin/python benchmarks/linear_vs_nonlinear.py [--duration 60] [--speeds 157,230,350]
-(about 10 s per nonlinear case on an idle core).
+                                                          [--nl-dt 0.00025]
+(about 10 s per nonlinear case on an idle core at the default 1 ms step, 4x
+that at 0.25 ms).  ``--nl-dt`` sets the nonlinear plant's solver step (the
+controller stays at 1 kHz, its results are compared on the 1 ms grid):
+the closed-loop comparison at the default 1 ms mostly measures the
+nonlinear plant's own step error.
 """
 
 import argparse
+import dataclasses
 import json
 import os
 import subprocess
@@ -57,7 +63,7 @@ def _psd_factor(a_lin, a_nl, fs):
     return float(max(r[k], 1 / r[k])), float(f[big][k])
 
 
-def compare(p, speed_kmh, controller, duration, seed):
+def compare(p, speed_kmh, controller, duration, seed, nl_dt=1e-3):
     s = RunSettings(model="detailed", speed=speed_kmh / 3.6, duration=duration, seed=seed)
     design = None if controller == "passive" else design_lqg(
         p, resolve_controller(controller), name=controller)
@@ -65,7 +71,14 @@ def compare(p, speed_kmh, controller, duration, seed):
     L._MEMORY.clear()
     L._DISCRETE.clear()
     lin, w_lin, c_lin = _timed(lambda: L.simulate_linear_case(p, s, design=design))
-    nl, w_nl, c_nl = _timed(lambda: simulate_detailed_case(p, s, design=design))
+    s_nl = dataclasses.replace(s, dt=nl_dt)
+    nl, w_nl, c_nl = _timed(lambda: simulate_detailed_case(p, s_nl, design=design,
+                                                           rate=1.0 / s.dt))
+    q = int(round(s.dt / nl_dt))              # on the linear run's grid (every q-th sample)
+    if q > 1:
+        nl.t = nl.t[::q]
+        nl.channels = {k: v[::q] for k, v in nl.channels.items()}
+        nl.settings = dataclasses.replace(nl.settings, dt=s.dt)
     el, en = evaluate(lin), evaluate(nl)
     row = {"speed": speed_kmh, "controller": controller, "wall_lin": w_lin, "wall_nl": w_nl,
            "cpu_lin": c_lin, "cpu_nl": c_nl, "cache": lin.meta["linear_plant"]["cache"],
@@ -142,6 +155,9 @@ def main():
     ap.add_argument("--speeds", default="157,230,350")
     ap.add_argument("--controllers", default="passive,Q2")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--nl-dt", type=float, default=1e-3,
+                    help="solver step of the nonlinear plant [s] (controller at 1 kHz in both; "
+                         "results compared on the 1 ms grid)")
     ap.add_argument("--no-cli", action="store_true", help="skip the timed saps run command")
     ap.add_argument("--speed-only", action="store_true",
                     help="only the time breakdown and the timed command (no nonlinear runs)")
@@ -154,10 +170,11 @@ def main():
         if not args.no_cli:
             time_command()
         return
-    rows = [compare(p, float(v), c, args.duration, args.seed)
+    rows = [compare(p, float(v), c, args.duration, args.seed, args.nl_dt)
             for v in args.speeds.split(",") for c in args.controllers.split(",")]
 
-    print(f"\n{args.duration:g} s (+1 s lead-in), seed {args.seed}: linear / nonlinear")
+    print(f"\n{args.duration:g} s (+1 s lead-in), seed {args.seed}, nonlinear solver step "
+          f"{1e3 * args.nl_dt:g} ms: linear / nonlinear")
     print(f"{'km/h':>5} {'ctrl':>8} | {'N_MVz front':>21} {'N_MVz centre':>21} | "
           f"{'worst band RMS':>24} | {'PSD front':>14} {'PSD centre':>14} | "
           f"{'wall lin':>8} {'wall nl':>8} {'cpu lin':>7} {'cpu nl':>7} | dP/P0")

@@ -48,6 +48,8 @@ import scipy.linalg as sl
 from .errors import SapsInputError
 from .linear_controller import DiscreteController, check_closed_loop, spectral_radius
 from .params import VehicleParams
+
+_dot, _concat = np.dot, np.concatenate
 from .reduced import OUTPUTS_T, ReducedModel, build_reduced
 
 #: weight names of Eq. 19 and the rows of Yt (Eq. 18) they weight
@@ -423,21 +425,17 @@ class DiscreteLQG:
         self.F = np.hstack([self.Phi, self.Gam])                  # x+ = F [x; U; Ys]
         self.K = design.K
         self._mK = -design.K
-        self.z = np.zeros(n + k)
         self.n = n
         self.reset()
 
     def reset(self, x0=None):
-        self.z[:] = 0
         self.x = np.zeros(self.n) if x0 is None else np.asarray(x0, float).copy()
 
     def step(self, ys, u):
-        z = self.z
-        z[:self.n] = self.x
-        z[self.n:self.n + 4] = u
-        z[self.n + 4:] = ys
-        self.x = self.F @ z
-        return self._mK @ self.x
+        # x+ = F [x; U; Ys] (three numpy calls: one concatenation, two products;
+        # a fresh array each step, never changed in place)
+        self.x = x = _dot(self.F, _concat((self.x, u, ys)))
+        return _dot(self._mK, x)
 
     def as_linear(self) -> DiscreteController:
         """The same controller as ``(Ac, Bc, Cc, Dc)`` on ``w = [ys; u_prev]``:

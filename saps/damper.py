@@ -154,6 +154,11 @@ class SemiActiveDampers(WheelsetSharing):
         else:
             self.alpha = self.mean_factor = 0.0
         self._alpha, self._mean = np.full(self.n, self.alpha), np.full(self.n, self.mean_factor)
+        # the same numbers as Python floats for update_wheelsets: the share,
+        # the signed bounds of Eq. 2, the lag factors, (damper, its wheelset)
+        self._scalar_law = (1.0 / self.per_wheelset, -float(self.d_min), -float(self.d_max),
+                            float(self.alpha), float(self.mean_factor),
+                            tuple((d, d // self.per_wheelset) for d in range(self.n)))
         self.reset()
 
     @classmethod
@@ -167,6 +172,16 @@ class SemiActiveDampers(WheelsetSharing):
         self.force = np.zeros(self.n)                     # applied F_a
         self.coeff = np.full(self.n, self.d_min)          # c_a for lag="coefficient"
         self.demand = np.zeros(self.n)                    # F_d of the last update
+
+    @property
+    def force(self) -> np.ndarray:
+        """The applied force F_a (the lag state at the end of the last step)."""
+        held = self._held
+        return np.array(held) if type(held) is list else held
+
+    @force.setter
+    def force(self, value):
+        self._held = value          # an array, or update_wheelsets' list of floats
 
     def update(self, f_ref, v):
         """Advance one step h: Eq. 2 on the current speeds, then Eq. 3 (exact).
@@ -182,6 +197,65 @@ class SemiActiveDampers(WheelsetSharing):
             diff = self.force - fd
             self.force = fd + diff * self._alpha
             return fd + diff * self._mean
+        return self._coefficient_lag(fd, v)
+
+    def update_wheelsets(self, wheelset_ref, v):
+        """:meth:`share_reference`, :meth:`update` and :meth:`wheelset_forces`
+        in one call: ``(forces to hold, their wheelset sums)`` for the
+        wheelset references ``wheelset_ref``, the same numbers bit for bit.
+
+        With the force lag (Eq. 3 on the force, the paper's) the 8 dampers
+        run as one loop over Python floats, which costs less than the 15
+        numpy calls on 4- and 8-element arrays of the three methods (every
+        plant calls this at every control sample).  Each operation is the
+        one of the array code: Eq. 2's ``minimum``/``maximum`` as the
+        comparisons numpy makes, Eq. 3 in the same order, the sums in
+        numpy's order.  The lag state stays a list of floats between the
+        steps (:attr:`force` gives it as an array) and :attr:`demand` is
+        that step's list of F_d.  A NaN or infinite value takes the array
+        code (numpy's NaN rules)."""
+        if self.lag != "force":
+            f = self.update(self.share_reference(wheelset_ref), v)
+            return f, self.wheelset_forces(f)
+        share, m_dmin, m_dmax, a, mf, pairs = self._scalar_law
+        ref = wheelset_ref.tolist() if type(wheelset_ref) is np.ndarray else list(wheelset_ref)
+        vs = v.tolist() if type(v) is np.ndarray else list(v)
+        held = self._held
+        if type(held) is not list:
+            held = held.tolist()
+        total = sum(ref) + sum(vs)
+        if total - total == 0.0:                                 # no NaN, no inf
+            n = self.n
+            fd, end, mean = [0.0] * n, [0.0] * n, [0.0] * n
+            # numpy's maximum(a, b) is a if a > b else b, minimum(a, b) a if
+            # a < b else b (a tie of signed zeros gives b); the bounds of
+            # Eq. 2 are ordered by the sign of v (d_min <= d_max; equal
+            # bounds are the same number)
+            for i, j in pairs:
+                vi = vs[i]
+                if vi > 0.0:
+                    hi, lo = vi * m_dmin, vi * m_dmax
+                else:
+                    lo, hi = vi * m_dmin, vi * m_dmax
+                f = ref[j] * share
+                f = f if f > lo else lo
+                f = f if f < hi else hi
+                diff = held[i] - f                               # Eq. 3
+                fd[i], end[i], mean[i] = f, f + diff * a, f + diff * mf
+            f = np.array(mean)
+            if self.per_wheelset == 2:
+                u = np.array([m0 + m1 for m0, m1 in zip(mean[0::2], mean[1::2])])
+            else:
+                u = self.wheelset_forces(f)                      # (numpy's order of the sums)
+            total = sum(mean)
+            if total - total == 0.0:                             # (a NaN lag state, overflow)
+                self.demand, self._held = fd, end
+                return f, u
+        f = self.update(self.share_reference(wheelset_ref), v)  # numpy's NaN rules
+        return f, self.wheelset_forces(f)
+
+    def _coefficient_lag(self, fd, v):
+        """Eq. 3 on the damping coefficient (``lag="coefficient"``)."""
         a, m = self.alpha, self.mean_factor
         v = np.asarray(v, float)
         av = np.abs(v)
@@ -324,6 +398,10 @@ class SAPSController:
         if x_true is not None:
             uref = -(self.K @ x_true)
         d = self.dampers
+        if sup is None and self.actuator == "semi-active":      # the common case, one call
+            f, self.u = d.update_wheelsets(uref, v)
+            self.uref, self.force = uref, f
+            return f
         fref = d.share_reference(uref)
         if sup is not None:
             f = self._supervised_forces(sup, fref, v, stroke)

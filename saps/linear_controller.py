@@ -323,10 +323,10 @@ class LinearSAPSController:
         if self.active:
             f = d.share_reference(uref)
             d.demand = f
+            self.u = d.wheelset_forces(f)
         else:
-            f = d.update(d.share_reference(uref), v)
+            f, self.u = d.update_wheelsets(uref, v)
         self.uref, self.force = uref, f
-        self.u = d.wheelset_forces(f)
         return f
 
 

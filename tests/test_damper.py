@@ -83,3 +83,36 @@ def test_bad_damper_settings(kwargs):
     base = dict(n=8, d_min=D_MIN, d_max=D_MAX, time_constant=0.01, step=1e-3)
     with pytest.raises(SapsInputError):
         SemiActiveDampers(**{**base, **kwargs})
+
+
+@settings(max_examples=200, deadline=None)
+@given(refs=st.lists(st.lists(finite, min_size=4, max_size=4), min_size=1, max_size=6),
+       speeds=st.lists(st.lists(st.one_of(speed, st.sampled_from([0.0, -0.0])), min_size=8,
+                                max_size=8), min_size=6, max_size=6),
+       per_wheelset=st.sampled_from([1, 2, 4]), time_constant=st.sampled_from([0.0, 0.01]),
+       d_min=st.sampled_from([0.0, D_MIN, D_MAX]))
+def test_update_wheelsets_is_the_three_array_methods_bit_for_bit(refs, speeds, per_wheelset,
+                                                                 time_constant, d_min):
+    """The scalar path (share, Eq. 2, Eq. 3, wheelset sums in one loop) gives
+    exactly the numbers of share_reference + update + wheelset_forces, signed
+    zeros included, step after step (the lag state carried over)."""
+    n = 4 * per_wheelset
+    kw = dict(n=n, d_min=d_min, d_max=D_MAX, time_constant=time_constant, step=1e-3,
+              per_wheelset=per_wheelset)
+    a, b = SemiActiveDampers(**kw), SemiActiveDampers(**kw)
+    for k, v8 in enumerate(speeds):
+        ref = np.array(refs[k % len(refs)][:4])
+        v = np.resize(np.array(v8), n)
+        f_a, u_a = a.update_wheelsets(ref, v)
+        f_b = b.update(b.share_reference(ref), v)
+        u_b = b.wheelset_forces(f_b)
+        for x, y in ((f_a, f_b), (u_a, u_b), (a.force, b.force), (np.asarray(a.demand), b.demand)):
+            assert x.dtype == y.dtype and x.shape == y.shape
+            assert np.array_equal(x, y) and np.array_equal(np.signbit(x), np.signbit(y))
+
+
+def test_update_wheelsets_keeps_numpys_nan_rules():
+    """A NaN reference gives the NaN forces of the array code (never a number)."""
+    a = SemiActiveDampers(n=8, d_min=D_MIN, d_max=D_MAX, time_constant=0.01, step=1e-3)
+    f, u = a.update_wheelsets(np.array([np.nan, 0.0, 0.0, 0.0]), np.full(8, 0.1))
+    assert np.isnan(f[:2]).all() and np.isnan(u[0]) and np.isfinite(f[2:]).all()

@@ -706,34 +706,42 @@ def closed_loop_outputs(dplant: DiscretePlant, W: np.ndarray, controller, noise=
     from ..linear_controller import estimate_view
     est_names, estimate = estimate_view(controller)
     Xh = np.empty((N, len(est_names)))
-    H = np.zeros((BLOCK + 1, n_f + n + n_o))          # row k: [f_k, x_k, o_k]
-    Wext = np.empty((BLOCK, n + n_o))
+    block = min(BLOCK, N)
+    H = np.zeros((block + 1, n_f + n + n_o))          # row k: [f_k, x_k, o_k]
+    Wext = np.empty((block, n + n_o))
     i_x, i_o, i_v = n_f, n_f + n, n_f + n + n_s
     H[0, i_o:] = W[0] @ Dow.T                         # o_0: x_0 = 0, no force yet
     if noise is not None:
         H[0, i_o:i_v] += noise[0]
     f_prev = np.zeros(n_f)
     step, dot = controller.step, np.dot
-    sad = controller.dampers
     # per-step views of H: the controller inputs o_k, the force slot, [f_k, x_k],
     # the slot of [x_{k+1}, o_{k+1}], and the step's input term (made once per
     # run: a slice costs a third of an add)
     rows = [(H[k, i_o:i_v], H[k, i_v:], H[k, :n_f], H[k, :i_o], H[k + 1, i_x:], Wext[k])
-            for k in range(BLOCK)]
-    for c0 in range(0, N, BLOCK):
-        m = min(N, c0 + BLOCK) - c0
+            for k in range(block)]
+    # the controller's uref, damper demand and estimate after each step, kept
+    # by reference as the Exudyn hook's Recorder does (a step object replaces
+    # these arrays at every step, never changes them in place): an append
+    # costs a sixth of a row copy
+    rec_u, rec_d, rec_x = [], [], []
+    for c0 in range(0, N, block):
+        m = min(N, c0 + block) - c0
         wext = Wext[:m]
         dot(_step_pairs(W, c0, c0 + m), Gext, out=wext)
         if noise is not None:
             wext[:, n:n + n_s] += noise[c0 + 1:c0 + m + 1]
+        add_u, add_d, add_x, sad = rec_u.append, rec_d.append, rec_x.append, controller.dampers
         for k in range(m):
             ys, v, f_slot, fx, nxt, w = rows[k]
             f_slot[:] = step(ys, v)
-            Uref[c0 + k] = controller.uref
-            Dem[c0 + k] = sad.demand
-            Xh[c0 + k] = estimate()                # (a fallback may replace the observer)
+            add_u(controller.uref)
+            add_d(sad.demand)
+            add_x(estimate())                      # (a fallback may replace the observer)
             dot(G, fx, out=nxt)
             nxt += w
+        Uref[c0:c0 + m], Dem[c0:c0 + m], Xh[c0:c0 + m] = rec_u, rec_d, rec_x
+        rec_u.clear(), rec_d.clear(), rec_x.clear()
         Fb = H[:m, :n_f]
         F[c0:c0 + m] = Fb
         # out[k] = C x_k + Du f_{k-1} + Dw w_k for the block's rows
