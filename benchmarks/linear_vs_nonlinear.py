@@ -145,6 +145,31 @@ def breakdown(p, duration, repeat=3):
         print(f"  {label:>28}: {1e6 * min(v_) / N:6.2f} us per step ({min(v_):.2f} s)")
 
 
+def modes_check(p, speeds, h=1e-3, fmax=20.0):
+    """ln(z)/h of the discrete passive plant against the modes of ``saps modes
+    --model detailed`` (0-20 Hz, the same matching as the test): the largest
+    relative difference in frequency and in damping ratio per speed."""
+    from saps.detailed.linear import detailed_modes
+    print(f"\neigenvalues ln(z)/h of the discrete passive plant (h = {1e3 * h:g} ms) vs "
+          f"saps modes --model detailed, 0-{fmax:g} Hz (target 0.1 %):")
+    for v in speeds:
+        lp = L.linear_plant(p, v / 3.6)
+        lam = L._discrete(lp, h, passive=True).continuous_eigenvalues()
+        lam = lam[np.isfinite(lam) & (lam.imag >= 0)]
+        f, zeta = np.abs(lam) / (2 * np.pi), -lam.real / np.abs(lam)
+        modes = detailed_modes(p, speed=v / 3.6, fmax=fmax)
+        df = dz = 0.0
+        for m in modes:
+            k = np.argmin(np.abs(f - m.frequency_hz) / m.frequency_hz
+                          + np.abs(zeta - m.damping_ratio))
+            df = max(df, abs(f[k] / m.frequency_hz - 1))
+            dz = max(dz, abs(zeta[k] / m.damping_ratio - 1) if m.damping_ratio > 1e-4 else 0.0)
+        extra = int(np.sum(f <= fmax)) - len(modes)
+        print(f"  {v:5.0f} km/h: {len(modes)} modes, worst frequency {100 * df:.1e} %, "
+              f"worst damping ratio {100 * dz:.1e} %, plant modes not in the modal "
+              f"analysis: {extra}")
+
+
 def _rel(pair):
     return pair[0] / pair[1] - 1
 
@@ -161,10 +186,15 @@ def main():
     ap.add_argument("--no-cli", action="store_true", help="skip the timed saps run command")
     ap.add_argument("--speed-only", action="store_true",
                     help="only the time breakdown and the timed command (no nonlinear runs)")
+    ap.add_argument("--modes-only", action="store_true",
+                    help="only the eigenvalue check against saps modes --model detailed")
     args = ap.parse_args()
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores; "
           f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")
     p = load_vehicle()
+    if args.modes_only:
+        modes_check(p, [float(v) for v in args.speeds.split(",")])
+        return
     if args.speed_only:
         breakdown(p, args.duration)
         if not args.no_cli:
@@ -208,6 +238,7 @@ def main():
     print(f"targets (N_MVz {100 * NMVZ_TOL:g} %, band RMS {100 * BAND_TOL:g} %, "
           f"PSD x{PSD_FACTOR:g}): {'all met' if ok else 'NOT all met'}")
 
+    modes_check(p, [float(v) for v in args.speeds.split(",")])
     breakdown(p, args.duration)
     if not args.no_cli:
         time_command()

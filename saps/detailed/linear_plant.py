@@ -601,6 +601,9 @@ def rail_inputs(plant: LinearPlant, spec: str, duration: float, dt: float, seed:
 #: steps per block of the runs (bounds the memory of long runs: the input
 #: terms and histories of one block, ~8 MB)
 BLOCK = 8192
+#: steps per block of the closed loop (its per-step views of the block's
+#: history are made once per run: 6 views a step)
+STEP_BLOCK = 2048
 
 
 def _step_pairs(W, c0, c1):
@@ -706,7 +709,7 @@ def closed_loop_outputs(dplant: DiscretePlant, W: np.ndarray, controller, noise=
     from ..linear_controller import estimate_view
     est_names, estimate = estimate_view(controller)
     Xh = np.empty((N, len(est_names)))
-    block = min(BLOCK, N)
+    block = min(STEP_BLOCK, BLOCK, N)
     H = np.zeros((block + 1, n_f + n + n_o))          # row k: [f_k, x_k, o_k]
     Wext = np.empty((block, n + n_o))
     i_x, i_o, i_v = n_f, n_f + n, n_f + n + n_s
@@ -900,15 +903,19 @@ def contact_check(plant: LinearPlant, dP: np.ndarray, t: np.ndarray) -> dict:
     """Where the linear wheel load ``P0 + dP`` reaches zero (the nonlinear
     plant would lift the wheel there).  ``dP``: (samples, 8)."""
     P0 = plant.static_loads
-    ratio = np.abs(dP) / P0
-    worst = int(np.argmax(ratio.max(axis=0)))
-    off = (P0 + dP) <= 0.0
-    starts = off & ~np.vstack([np.zeros((1, off.shape[1]), bool), off[:-1]])
-    events = sorted((float(t[k]), plant.wheel_names[w]) for k, w in zip(*np.nonzero(starts)))
-    return {"exceeded": bool(off.any()), "samples": int(off.any(axis=1).sum()),
+    ratio = np.abs(dP).max(axis=0) / P0                # per wheel
+    worst = int(np.argmax(ratio))
+    P = P0 + dP
+    min_load = float(P.min())
+    events, samples = [], 0
+    if min_load <= 0.0:                                # (the rare case: then find the events)
+        off = P <= 0.0
+        starts = off & ~np.vstack([np.zeros((1, off.shape[1]), bool), off[:-1]])
+        events = sorted((float(t[k]), plant.wheel_names[w]) for k, w in zip(*np.nonzero(starts)))
+        samples = int(off.any(axis=1).sum())
+    return {"exceeded": min_load <= 0.0, "samples": samples,
             "max_dynamic_to_static": float(ratio.max()), "worst_wheel": plant.wheel_names[worst],
-            "min_load_n": float((P0 + dP).min()), "events": events[:100],
-            "count": len(events)}
+            "min_load_n": min_load, "events": events[:100], "count": len(events)}
 
 
 def simulate_case(case, params, design):
