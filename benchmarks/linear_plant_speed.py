@@ -17,7 +17,9 @@ each channel's largest value; 0 = bit-identical).
 
 ``--against REF`` exports REF's ``saps`` with ``git archive`` into a
 temporary folder and imports it as ``saps_ref`` (as
-``benchmarks/controller_step.py``).  Pin to one core and one BLAS thread:
+``benchmarks/controller_step.py``).  Then the CPU time per step of the two
+parts of the closed loop: the step object alone, and the plant's loop with
+a step object that does no work.  Pin to one core and one BLAS thread:
 
   OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 \\
       taskset -c 0 .venv/bin/python benchmarks/linear_plant_speed.py --against main
@@ -58,7 +60,43 @@ def runner(pkg, case_kw):
         return res, time.process_time() - c0
 
     once()                     # the design (memoised by the run path) and the disk caches
-    return once
+
+    s = case.run_settings()
+    lp = L.linear_plant(p, s.speed)
+    W, _ = L.rail_inputs(lp, s.track, s.duration, s.dt, s.seed, track=p.track)
+    dp = L._discrete(lp, s.dt, passive=False)
+    N = W.shape[0] - 1
+    rng = np.random.default_rng(0)
+    ys, v = 0.1 * rng.standard_normal((N, 7)), 0.02 * rng.standard_normal((N, 8))
+    ctrl = importlib.import_module(f"{pkg}.controllers").step_controller(
+        design, p, s.dt, speed=s.speed)
+
+    def controller_alone():
+        ctrl.reset()
+        step = ctrl.step
+        c0 = time.process_time()
+        for k in range(N):
+            step(ys[k], v[k])
+        return (time.process_time() - c0) / N
+
+    def plant_alone():
+        c0 = time.process_time()
+        L.closed_loop_outputs(dp, W, _NullController(len(ctrl.lqg.x)))
+        return (time.process_time() - c0) / N
+
+    return once, controller_alone, plant_alone
+
+
+class _NullController:
+    """The step-object interface doing no work: the plant's share of a step."""
+
+    def __init__(self, n_states):
+        self.f, self.uref = np.zeros(8), np.zeros(4)
+        self.dampers = type("D", (), {"demand": np.zeros(8)})()
+        self.lqg = type("L", (), {"x": np.zeros(n_states)})()
+
+    def step(self, ys, v):
+        return self.f
 
 
 def main():
@@ -80,12 +118,14 @@ def main():
             _import_ref(args.against, Path(tmp))
             codes[args.against] = runner("saps_ref", case_kw)
         rows = {k: [] for k in codes}
+        parts = {k: [] for k in codes}
         last = {}
         for _ in range(args.repeat):
-            for name, once in codes.items():            # alternating
+            for name, (once, ctrl_alone, plant_alone) in codes.items():      # alternating
                 res, cpu = once()
                 rows[name].append((res.meta["wall_time_s"], res.meta["setup_time_s"], cpu,
                                    res.meta["simulated_time_s"], res.meta["n_steps"]))
+                parts[name].append((ctrl_alone(), plant_alone()))
                 last[name] = res
     print(f"\n{args.controller} at {args.speed:g} km/h, {args.duration:g} s + lead-in, "
           f"best of {args.repeat} (median in brackets):")
@@ -98,6 +138,12 @@ def main():
         print(f"{name:>14} | {wall.min():7.3f} ({np.median(wall):6.3f}) {setup.min():8.3f} "
               f"{cpu.min():6.3f} ({np.median(cpu):5.3f}) | {sim / wall.min():11.0f} "
               f"{1e6 * (wall.min() - setup.min()) / n:8.2f}")
+    print("\nCPU time per step, best of the repeats: the step object alone (its step(ys, v) "
+          "on recorded-size inputs), the plant loop with a step object that does nothing:")
+    for name, r in parts.items():
+        a = np.array(r)
+        print(f"{name:>14} | controller step {1e6 * a[:, 0].min():6.2f} us | "
+              f"plant loop {1e6 * a[:, 1].min():6.2f} us")
     if args.against:
         a, b = last["working copy"], last[args.against]
         common = sorted(set(a.channels) & set(b.channels))

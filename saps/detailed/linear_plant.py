@@ -830,15 +830,15 @@ def simulate_linear_case(params: VehicleParams, settings, design=None, *,
             noise[:N] = sensor_noise * rng.standard_normal((N, 7))
         out, F, Uref, Dem, Xh = closed_loop_outputs(dp, W, ctrl, noise)
         forces = np.vstack([np.zeros((1, F.shape[1])), F])          # held force at t_k
-        last = np.minimum(np.arange(N + 1), N - 1)                  # sample held at t_k
-        extra = {"uref": Uref[last], "demand": Dem[last], "xhat": Xh[last]}
+        extra = {"uref": Uref, "demand": Dem, "xhat": Xh}
     if not np.isfinite(out).all():
         k = int(np.argmax(~np.isfinite(out).all(axis=1)))
         raise SimulationError("linear plant: a result became NaN or infinite", time=k * h - settle)
 
+    # the rows after the lead-in (the nonlinear plant stores no initial row):
+    # views, no copies
     t_all = np.arange(N + 1) * h
-    keep = t_all >= settle - 0.5 * h
-    keep[0] = False                            # the nonlinear plant stores no initial row
+    keep = slice(max(1, int(np.argmax(t_all >= settle - 0.5 * h))), None)
     t_out = t_all[keep] - t_all[keep][0]
     ch = {}
     out = out[keep]
@@ -863,17 +863,19 @@ def simulate_linear_case(params: VehicleParams, settings, design=None, *,
         ch[f"Zw{j + 1}"] = W[keep, _N_AXLES + j]
     meta = {}
     if design is not None:
+        last = np.minimum(np.arange(N + 1)[keep], N - 1)           # sample held at t_k
+        extra = {k: v[last] for k, v in extra.items()}
         uapp = Fk.reshape(len(t_out), 4, -1).sum(axis=2)
         for j in range(4):
-            ch[f"u_ref{j + 1}"] = extra["uref"][keep, j]
+            ch[f"u_ref{j + 1}"] = extra["uref"][:, j]
             ch[f"u_applied{j + 1}"] = uapp[:, j]
         for d in range(Fk.shape[1]):
-            ch[f"damper{d + 1}_demand"] = extra["demand"][keep, d]
+            ch[f"damper{d + 1}_demand"] = extra["demand"][:, d]
         true = _reduced_layout(out[:, lp.rows("true_q")], out[:, lp.rows("true_v")],
                                lp.true_state_signs)
         from ..linear_controller import estimate_view
         for i, name in enumerate(estimate_view(ctrl)[0]):
-            ch[f"est_{name}"] = extra["xhat"][keep, i]
+            ch[f"est_{name}"] = extra["xhat"][:, i]
             if np.isfinite(true[:, i]).all():
                 ch[f"true_{name}"] = true[:, i]
         meta["design"] = design.summary()
