@@ -61,6 +61,8 @@ def runner(pkg, case_kw):
 
     once()                     # the design (memoised by the run path) and the disk caches
 
+    if design is None:                 # passive: no step object, no loop
+        return once, lambda: np.nan, lambda: np.nan
     s = case.run_settings()
     lp = L.linear_plant(p, s.speed)
     W, _ = L.rail_inputs(lp, s.track, s.duration, s.dt, s.seed, track=p.track)
