@@ -48,9 +48,9 @@ import scipy.linalg as sl
 from .errors import SapsInputError
 from .linear_controller import DiscreteController, check_closed_loop, spectral_radius
 from .params import VehicleParams
+from .reduced import OUTPUTS_T, ReducedModel, build_reduced
 
 _dot, _concat = np.dot, np.concatenate
-from .reduced import OUTPUTS_T, ReducedModel, build_reduced
 
 #: weight names of Eq. 19 and the rows of Yt (Eq. 18) they weight
 WEIGHTS = {"cz": (0,), "ctheta": (1,), "q": (2,), "tz": (3, 4), "ttheta": (5, 6)}
