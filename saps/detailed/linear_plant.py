@@ -601,6 +601,9 @@ def rail_inputs(plant: LinearPlant, spec: str, duration: float, dt: float, seed:
 #: steps per block of the runs (bounds the memory of long runs: the input
 #: terms and histories of one block, ~8 MB)
 BLOCK = 8192
+#: steps per block of the closed loop (its per-step views of the block's
+#: history are made once per run: 6 views a step)
+STEP_BLOCK = 2048
 
 
 def _step_pairs(W, c0, c1):
@@ -706,34 +709,42 @@ def closed_loop_outputs(dplant: DiscretePlant, W: np.ndarray, controller, noise=
     from ..linear_controller import estimate_view
     est_names, estimate = estimate_view(controller)
     Xh = np.empty((N, len(est_names)))
-    H = np.zeros((BLOCK + 1, n_f + n + n_o))          # row k: [f_k, x_k, o_k]
-    Wext = np.empty((BLOCK, n + n_o))
+    block = min(STEP_BLOCK, BLOCK, N)
+    H = np.zeros((block + 1, n_f + n + n_o))          # row k: [f_k, x_k, o_k]
+    Wext = np.empty((block, n + n_o))
     i_x, i_o, i_v = n_f, n_f + n, n_f + n + n_s
     H[0, i_o:] = W[0] @ Dow.T                         # o_0: x_0 = 0, no force yet
     if noise is not None:
         H[0, i_o:i_v] += noise[0]
     f_prev = np.zeros(n_f)
     step, dot = controller.step, np.dot
-    sad = controller.dampers
     # per-step views of H: the controller inputs o_k, the force slot, [f_k, x_k],
     # the slot of [x_{k+1}, o_{k+1}], and the step's input term (made once per
     # run: a slice costs a third of an add)
     rows = [(H[k, i_o:i_v], H[k, i_v:], H[k, :n_f], H[k, :i_o], H[k + 1, i_x:], Wext[k])
-            for k in range(BLOCK)]
-    for c0 in range(0, N, BLOCK):
-        m = min(N, c0 + BLOCK) - c0
+            for k in range(block)]
+    # the controller's uref, damper demand and estimate after each step, kept
+    # by reference as the Exudyn hook's Recorder does (a step object replaces
+    # these arrays at every step, never changes them in place): an append
+    # costs a sixth of a row copy
+    rec_u, rec_d, rec_x = [], [], []
+    for c0 in range(0, N, block):
+        m = min(N, c0 + block) - c0
         wext = Wext[:m]
         dot(_step_pairs(W, c0, c0 + m), Gext, out=wext)
         if noise is not None:
             wext[:, n:n + n_s] += noise[c0 + 1:c0 + m + 1]
+        add_u, add_d, add_x, sad = rec_u.append, rec_d.append, rec_x.append, controller.dampers
         for k in range(m):
             ys, v, f_slot, fx, nxt, w = rows[k]
             f_slot[:] = step(ys, v)
-            Uref[c0 + k] = controller.uref
-            Dem[c0 + k] = sad.demand
-            Xh[c0 + k] = estimate()                # (a fallback may replace the observer)
+            add_u(controller.uref)
+            add_d(sad.demand)
+            add_x(estimate())                      # (a fallback may replace the observer)
             dot(G, fx, out=nxt)
             nxt += w
+        Uref[c0:c0 + m], Dem[c0:c0 + m], Xh[c0:c0 + m] = rec_u, rec_d, rec_x
+        rec_u.clear(), rec_d.clear(), rec_x.clear()
         Fb = H[:m, :n_f]
         F[c0:c0 + m] = Fb
         # out[k] = C x_k + Du f_{k-1} + Dw w_k for the block's rows
@@ -819,15 +830,15 @@ def simulate_linear_case(params: VehicleParams, settings, design=None, *,
             noise[:N] = sensor_noise * rng.standard_normal((N, 7))
         out, F, Uref, Dem, Xh = closed_loop_outputs(dp, W, ctrl, noise)
         forces = np.vstack([np.zeros((1, F.shape[1])), F])          # held force at t_k
-        last = np.minimum(np.arange(N + 1), N - 1)                  # sample held at t_k
-        extra = {"uref": Uref[last], "demand": Dem[last], "xhat": Xh[last]}
+        extra = {"uref": Uref, "demand": Dem, "xhat": Xh}
     if not np.isfinite(out).all():
         k = int(np.argmax(~np.isfinite(out).all(axis=1)))
         raise SimulationError("linear plant: a result became NaN or infinite", time=k * h - settle)
 
+    # the rows after the lead-in (the nonlinear plant stores no initial row):
+    # views, no copies
     t_all = np.arange(N + 1) * h
-    keep = t_all >= settle - 0.5 * h
-    keep[0] = False                            # the nonlinear plant stores no initial row
+    keep = slice(max(1, int(np.argmax(t_all >= settle - 0.5 * h))), None)
     t_out = t_all[keep] - t_all[keep][0]
     ch = {}
     out = out[keep]
@@ -852,17 +863,19 @@ def simulate_linear_case(params: VehicleParams, settings, design=None, *,
         ch[f"Zw{j + 1}"] = W[keep, _N_AXLES + j]
     meta = {}
     if design is not None:
+        last = np.minimum(np.arange(N + 1)[keep], N - 1)           # sample held at t_k
+        extra = {k: v[last] for k, v in extra.items()}
         uapp = Fk.reshape(len(t_out), 4, -1).sum(axis=2)
         for j in range(4):
-            ch[f"u_ref{j + 1}"] = extra["uref"][keep, j]
+            ch[f"u_ref{j + 1}"] = extra["uref"][:, j]
             ch[f"u_applied{j + 1}"] = uapp[:, j]
         for d in range(Fk.shape[1]):
-            ch[f"damper{d + 1}_demand"] = extra["demand"][keep, d]
+            ch[f"damper{d + 1}_demand"] = extra["demand"][:, d]
         true = _reduced_layout(out[:, lp.rows("true_q")], out[:, lp.rows("true_v")],
                                lp.true_state_signs)
         from ..linear_controller import estimate_view
         for i, name in enumerate(estimate_view(ctrl)[0]):
-            ch[f"est_{name}"] = extra["xhat"][keep, i]
+            ch[f"est_{name}"] = extra["xhat"][:, i]
             if np.isfinite(true[:, i]).all():
                 ch[f"true_{name}"] = true[:, i]
         meta["design"] = design.summary()
@@ -892,15 +905,19 @@ def contact_check(plant: LinearPlant, dP: np.ndarray, t: np.ndarray) -> dict:
     """Where the linear wheel load ``P0 + dP`` reaches zero (the nonlinear
     plant would lift the wheel there).  ``dP``: (samples, 8)."""
     P0 = plant.static_loads
-    ratio = np.abs(dP) / P0
-    worst = int(np.argmax(ratio.max(axis=0)))
-    off = (P0 + dP) <= 0.0
-    starts = off & ~np.vstack([np.zeros((1, off.shape[1]), bool), off[:-1]])
-    events = sorted((float(t[k]), plant.wheel_names[w]) for k, w in zip(*np.nonzero(starts)))
-    return {"exceeded": bool(off.any()), "samples": int(off.any(axis=1).sum()),
+    ratio = np.abs(dP).max(axis=0) / P0                # per wheel
+    worst = int(np.argmax(ratio))
+    P = P0 + dP
+    min_load = float(P.min())
+    events, samples = [], 0
+    if min_load <= 0.0:                                # (the rare case: then find the events)
+        off = P <= 0.0
+        starts = off & ~np.vstack([np.zeros((1, off.shape[1]), bool), off[:-1]])
+        events = sorted((float(t[k]), plant.wheel_names[w]) for k, w in zip(*np.nonzero(starts)))
+        samples = int(off.any(axis=1).sum())
+    return {"exceeded": min_load <= 0.0, "samples": samples,
             "max_dynamic_to_static": float(ratio.max()), "worst_wheel": plant.wheel_names[worst],
-            "min_load_n": float((P0 + dP).min()), "events": events[:100],
-            "count": len(events)}
+            "min_load_n": min_load, "events": events[:100], "count": len(events)}
 
 
 def simulate_case(case, params, design):
