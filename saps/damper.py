@@ -154,6 +154,7 @@ class SemiActiveDampers(WheelsetSharing):
         else:
             self.alpha = self.mean_factor = 0.0
         self._alpha, self._mean = np.full(self.n, self.alpha), np.full(self.n, self.mean_factor)
+        self._force_lag = self.lag == "force"
         self.reset()
 
     @classmethod
@@ -176,9 +177,8 @@ class SemiActiveDampers(WheelsetSharing):
         is exact for a held demand).  ``self.force`` is the lag state at the
         end of the step.
         """
-        fd = _signed_clip(f_ref, v, self._m_dmin, self._m_dmax)     # Eq. 2
-        self.demand = fd
-        if self.lag == "force":
+        fd = self.demand = _signed_clip(f_ref, v, self._m_dmin, self._m_dmax)     # Eq. 2
+        if self._force_lag:
             diff = self.force - fd
             self.force = fd + diff * self._alpha
             return fd + diff * self._mean
@@ -262,6 +262,8 @@ class SAPSController:
         else:
             self.dampers = sad
         self.active = actuator == "active"
+        #: the ideal semi-active dampers (the lean path of :meth:`step` without faults)
+        self._plain = actuator == "semi-active"
         self.K = design.K
         sa = params.semi_active_damper
         self._band = (sad.d_min, sad.d_max)
@@ -314,6 +316,14 @@ class SAPSController:
         ``stroke``: damper elongations from the static position (MR dampers
         only; without it they integrate the speeds)."""
         sup = self.supervisor
+        d = self.dampers
+        if sup is None and self._plain and x_true is None:
+            # the common case (ideal semi-active dampers, no faults): the same
+            # arithmetic as below, with fewer calls (it runs at every sample)
+            self.uref = uref = self.lqg.step(ys, self.u)
+            self.force = f = d.update(d.share_reference(uref), v)
+            self.u = d.wheelset_forces(f)
+            return f
         if sup is not None:
             ys, lost = sup.sensors(ys)
             if lost:
@@ -323,7 +333,6 @@ class SAPSController:
         uref = self.lqg.step(ys, self.u)
         if x_true is not None:
             uref = -(self.K @ x_true)
-        d = self.dampers
         fref = d.share_reference(uref)
         if sup is not None:
             f = self._supervised_forces(sup, fref, v, stroke)

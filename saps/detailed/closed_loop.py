@@ -80,26 +80,27 @@ class SampledSAPSHook:
         self.c, self.h = controller, h
         self.estimate_names, self._estimate = estimate_view(controller)
         self.next_t = 0.0
+        self._early = 1e-9 * h                   # a sampling instant within this is due
         self.noise = sensor_noise
         self.rng = np.random.default_rng([seed, 7919])
         self.rec = Recorder()
 
     def __call__(self, t, model):
-        if t + 1e-9 * self.h < self.next_t:
+        if t + self._early < self.next_t:
             return                                   # hold between sampling instants
-        sd = model.mbs.systemData
-        q_t = np.asarray(sd.GetODE2Coordinates_t())
-        ys = np.asarray(model.measurements(), float)
+        q, q_t, q_tt = model.state()                 # read once per step by the solver
+        ys = model.measurements(q_tt)
         if self.noise > 0:
             ys = ys + self.noise * self.rng.standard_normal(ys.shape)
-        f = self.c.step(ys, model.damper_speeds(q_t))
+        c = self.c
+        f = c.step(ys, model.damper_speeds(q_t))
         model.set_damper_forces(f)
         idx = _true_state_map(model)[0]
-        self.rec.record(t, u_ref=self.c.uref, f_demand=self.c.dampers.demand,
-                        x_hat=self._estimate(), q=np.asarray(sd.GetODE2Coordinates())[idx],
-                        v=q_t[idx])
+        self.rec.record(t, u_ref=c.uref, f_demand=c.dampers.demand, x_hat=self._estimate(),
+                        q=q[idx], v=q_t[idx])
         # the first sampling instant after t (also after a step-size cut)
-        self.next_t += self.h * (math.floor((t - self.next_t) / self.h + 1e-9) + 1)
+        h = self.h
+        self.next_t += h * (math.floor((t - self.next_t) / h + 1e-9) + 1)
 
     def true_states(self, model) -> np.ndarray:
         """:func:`true_reduced_state` at every sample (rows), from the raw record."""

@@ -32,18 +32,21 @@ after the static equilibrium:
    (~omega^2, omega ~1e-3 rad/s).  ``benchmarks/detailed_fast_path.py`` and
    ``tests/test_detailed_fastpath.py`` compare with the reference path.
 2. **Hertz contacts as Exudyn symbolic user functions** (evaluated in C++):
-   the same law (:func:`hertz_law`), with the rail level and rate under each
-   axle held in named ``exudyn.symbolic.Real`` s that the pre-step sets to
-   their values at the end of the step.  Exudyn's generalised-alpha method
+   the same law (:func:`hertz_law`), with the rail levels and rates under the
+   axles held in two named ``exudyn.symbolic.Vector`` s (one entry per axle)
+   that the pre-step sets to their values at the end of the step (two
+   ``SetVector`` calls per step instead of a ``SetValue`` per axle and
+   quantity: 1.0 instead of 2.9 us).  Exudyn's generalised-alpha method
    evaluates every force of a step at that time (and calls the pre-step
-   again after a step reduction), so this is exact.  The Reals are set to
+   again after a step reduction), so this is exact.  The Vectors are set to
    their ``t = 0`` values before every solve (stale values from a previous
    run would corrupt the initial accelerations) and whenever the model's
    rail is replaced (``model._rail = ...``).
 3. **No sensors.**  Exudyn evaluates every sensor in every step unless
    ``solution.sensors.active`` is off.  :class:`StepLog` records instead, in
    the pre-step, the state at the start of each step (the end of the
-   previous one) and after the solve the final state: the same end-of-step
+   previous one, read once by the solver for the log and the controller
+   hook) and after the solve the final state: the same end-of-step
    values on the same times as the sensors, returned as the time and last
    column of the sensors they stand for (:meth:`FastPath.sensor_data`), so
    the channels are made by the same code.  Accelerations and damper speeds come from
@@ -84,6 +87,9 @@ STEP, RATE_STEP = 1e-5, 1e-3
 DROP_BELOW = 1e-12
 #: rows of the step log filled before they are mapped to channels
 LOG_BLOCK = 2048
+#: Exudyn 1.13.6's symbolic ``Vector`` corrupts memory when a vector of 8 or
+#: more entries is indexed in a recorded expression (measured: 7 work, 8 crash)
+SYMBOLIC_VECTOR_MAX = 7
 
 
 def hertz_law(delta, rate, inv_G, c, where, maximum, zero=0.0):
@@ -328,9 +334,10 @@ def _axle_of(model, contact: int) -> int:
     return j
 
 
-def _symbolic_contact(mbs, z, dz, inv_G: float, c: float):
+def _symbolic_contact(mbs, z, dz, j: int, inv_G: float, c: float):
     """The Hertz law as an Exudyn symbolic spring-force user function reading
-    the rail level ``z`` and rate ``dz`` (named symbolic Reals)."""
+    the rail level ``z[j]`` and rate ``dz[j]`` under its axle (named symbolic
+    Vectors)."""
     import exudyn as exu
     from exudyn.advancedUtilities import CreateSymbolicUserFunction
     esym = exu.symbolic
@@ -338,7 +345,7 @@ def _symbolic_contact(mbs, z, dz, inv_G: float, c: float):
 
     def springForceUserFunction(mbs, t, itemNumber, displacement, velocity, stiffness, damping,
                                 offset):
-        P = hertz_law(z - displacement[2], dz - velocity[2], inv_G, c, esym.IfThenElse,
+        P = hertz_law(z[j] - displacement[2], dz[j] - velocity[2], inv_G, c, esym.IfThenElse,
                       esym.max, zero)
         return [0.0, 0.0, -P]
     return CreateSymbolicUserFunction(mbs, springForceUserFunction, "springForceUserFunction",
@@ -348,7 +355,8 @@ def _symbolic_contact(mbs, z, dz, inv_G: float, c: float):
 # ------------------------------------------------------------------ the log
 class StepLog:
     """End-of-step outputs ``y = G_q q + G_v q_t + G_a q_tt + y0``, recorded
-    row by row (the state arrays as Exudyn returns them, mapped in blocks of
+    row by row (the state arrays as Exudyn returns them, kept by reference:
+    they are fresh arrays, never changed in place; mapped in blocks of
     :data:`LOG_BLOCK` rows by the sparse maps)."""
 
     def __init__(self, G: np.ndarray, y0: np.ndarray, n: int):
@@ -359,24 +367,24 @@ class StepLog:
     def reset(self) -> None:
         self.t: list = []
         self.blocks: list = []
-        self._q, self._v, self._a = [], [], []
+        self._rows: list = []      # (q, q_t, q_tt) per row of the current block
         self.last_t = 0.0          # sensors store no initial row
 
-    def record(self, t: float, sd) -> None:
-        """The current state of ``sd`` (``mbs.systemData``) at time ``t``."""
-        self._q.append(sd.GetODE2Coordinates())
-        self._v.append(sd.GetODE2Coordinates_t())
-        self._a.append(sd.GetODE2Coordinates_tt())
+    def record(self, t: float, state) -> None:
+        """The state ``(q, q_t, q_tt)`` at time ``t``."""
+        rows = self._rows
+        rows.append(state)
         self.t.append(t)
         self.last_t = t
-        if len(self._q) == LOG_BLOCK:
+        if len(rows) == LOG_BLOCK:
             self._flush()
 
     def _flush(self) -> None:
-        if self._q:
-            Y = sum(G @ np.array(X).T for G, X in zip(self.maps, (self._q, self._v, self._a)))
+        if self._rows:
+            X = np.array(self._rows)                  # (rows, 3, n)
+            Y = sum(G @ X[:, k].T for k, G in enumerate(self.maps))
             self.blocks.append(Y.T + self.y0)
-            self._q, self._v, self._a = [], [], []
+            self._rows = []
 
     def rows(self):
         """``(t, Y)``: the times and the outputs of every recorded row."""
@@ -387,7 +395,7 @@ class StepLog:
 
 class FastPath:
     """What :func:`apply_fast_path` made, and the fast path's part of a run:
-    the rail Reals (:meth:`set_rail`), the pre-step (:meth:`pre_step`) and the
+    the rail Vectors (:meth:`set_rail`), the pre-step (:meth:`pre_step`) and the
     channels in the layout of the sensors (:meth:`sensor_data`).
 
     Attributes
@@ -398,45 +406,45 @@ class FastPath:
     contacts : list of (object, axle)
     """
 
-    def __init__(self, linear, linear_object, contacts, rail_reals, symbolic, log, outputs):
+    def __init__(self, linear, linear_object, contacts, rail_vectors, symbolic, log, outputs):
         self.linear, self.linear_object = linear, linear_object
         self.contacts = contacts
-        self._setters = [(z.SetValue, dz.SetValue) for z, dz in rail_reals]
-        # in the order of Rail.row: every level, then every rate
-        self._row_setters = [z.SetValue for z, _ in rail_reals] + [dz.SetValue for _, dz in rail_reals]
-        self._reals = rail_reals
+        self._set_z, self._set_dz = (v.SetVector for v in rail_vectors)
+        self._vectors = rail_vectors       # named symbolic Vectors: levels, rates
         self._symbolic = symbolic          # keeps the expression trees alive
         self.log = log
         self._outputs = outputs            # sensor name -> (kind, row, factor)
 
     def set_rail(self, rail, t: float) -> None:
-        """Rail level and rate under each axle at ``t`` into the Reals."""
-        for j, (set_z, set_dz) in enumerate(self._setters):
-            z, dz = rail.at(t, j)
-            set_z(z)
-            set_dz(dz)
+        """Rail level and rate under each axle at ``t`` into the Vectors."""
+        z, dz = zip(*(rail.at(t, j) for j in range(self._vectors[0].NumberOfItems())))
+        self._set_z(list(z))
+        self._set_dz(list(dz))
 
     def start(self, rail) -> None:
-        """Before a solve: the Reals at ``t = 0``, an empty log."""
+        """Before a solve: the rail Vectors at ``t = 0``, an empty log."""
         self.set_rail(rail, 0.0)
         self.log.reset()
 
-    def pre_step(self, sd, rail, t0: float, t1: float) -> None:
+    def pre_step(self, state, rail, t0: float, t1: float) -> None:
         """In Exudyn's pre-step of the step ``t0 -> t1``: log the state
-        (the end of the previous step; once, also after a step reduction),
-        then the rail at ``t1`` (the time of every force evaluation)."""
+        ``(q, q_t, q_tt)`` (the end of the previous step; once, also after a
+        step reduction), then the rail at ``t1`` (the time of every force
+        evaluation)."""
         if t0 > self.log.last_t:
-            self.log.record(t0, sd)
-        for set_value, v in zip(self._row_setters, rail.row(t1)):
-            set_value(v)
+            self.log.record(t0, state)
+        z, dz = rail.levels(t1)
+        self._set_z(z)
+        self._set_dz(dz)
 
     def finish(self, sd, rail) -> None:
-        """After the solve: the state at its end into the log; the Reals back
-        at ``t = 0`` (what the contacts of the stored initial state see, e.g.
-        in a linearisation after the run)."""
+        """After the solve: the state at its end into the log; the rail
+        Vectors back at ``t = 0`` (what the contacts of the stored initial
+        state see, e.g. in a linearisation after the run)."""
         t = float(sd.GetTime())
         if t > self.log.last_t:
-            self.log.record(t, sd)
+            self.log.record(t, (sd.GetODE2Coordinates(), sd.GetODE2Coordinates_t(),
+                                sd.GetODE2Coordinates_tt()))
         self.set_rail(rail, 0.0)
 
     def sensor_data(self, rail) -> dict:
@@ -513,16 +521,19 @@ def apply_fast_path(model) -> FastPath:
     o_lin = add_linear_part(model, lin)
     _set_active(mbs, [o for e in model.elements_of(MEASURE) for o in e.objects], False)
     esym = exu.symbolic
-    reals = [(esym.Real(f"rail_z{j + 1}", 0.0), esym.Real(f"rail_dz{j + 1}", 0.0))
-             for j in range(len(model.axle_positions))]
+    n_axles = len(model.axle_positions)
+    if n_axles > SYMBOLIC_VECTOR_MAX:
+        raise RuntimeError(f"internal: the fast path's rail vectors hold at most "
+                           f"{SYMBOLIC_VECTOR_MAX} axles (got {n_axles})")
+    vectors = (esym.Vector("rail_z", [0.0] * n_axles), esym.Vector("rail_dz", [0.0] * n_axles))
     law = model.contact_law
     symbolic = []
     for oh, j in contacts.items():
-        uf = _symbolic_contact(mbs, *reals[j], 1.0 / law["G"], law["c_contact"])
+        uf = _symbolic_contact(mbs, *vectors, j, 1.0 / law["G"], law["c_contact"])
         mbs.SetObjectParameter(oh, "springForceUserFunction", uf)
         symbolic.append(uf)
     _assemble(model, state)
-    fast = FastPath(lin, o_lin, list(contacts.items()), reals, symbolic,
+    fast = FastPath(lin, o_lin, list(contacts.items()), vectors, symbolic,
                     StepLog(G_map, y0, model.n_coordinates), outputs)
     part = model.parts["fast_path"] = Part("fast_path")
     model.objects["linear_part"] = part.objects["linear_part"] = o_lin

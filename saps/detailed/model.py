@@ -109,6 +109,10 @@ class DetailedModel:
     _damper_object: Any = field(default=None, repr=False)     # the semi-active force vector
     # the fast path (saps.detailed.fastpath.FastPath), None on the reference path
     _fast: Any = field(default=None, repr=False)
+    #: during Exudyn's pre-step: ``(q, q_t, q_tt)`` at the start of the step,
+    #: read once by the solver (:func:`saps.detailed.solve._solve`) for the
+    #: step log and the hook; ``None`` outside a pre-step
+    step_state: Any = field(default=None, repr=False)
 
     @property
     def _rail(self):
@@ -183,13 +187,23 @@ class DetailedModel:
                 if (kind is None or e.kind == kind) and (part is None or e.part == part)]
 
     # ---- semi-active dampers: the cheap interface of the pre-step hook
+    def state(self) -> tuple:
+        """``(q, q_t, q_tt)``, the current coordinates, velocities and
+        accelerations (in a pre-step: those at the start of the step, as
+        read once by the solver, :attr:`step_state`)."""
+        if self.step_state is not None:
+            return self.step_state
+        sd = self.mbs.systemData
+        return (np.asarray(sd.GetODE2Coordinates()), np.asarray(sd.GetODE2Coordinates_t()),
+                np.asarray(sd.GetODE2Coordinates_tt()))
+
     def damper_speeds(self, q_t=None) -> np.ndarray:
         """Elongation speeds v_P of the 8 primary dampers [m/s] (bogie minus
         axlebox vertical speed), from the current velocities by the linear
         kinematic map at the nominal geometry."""
         if q_t is None:
-            q_t = self.mbs.systemData.GetODE2Coordinates_t()
-        return self._J_damper @ np.asarray(q_t)
+            q_t = self.state()[1]
+        return self._J_damper @ q_t
 
     def set_damper_forces(self, forces) -> None:
         """Set the forces of the 8 semi-active dampers [N], on the bogie,
@@ -222,8 +236,8 @@ class DetailedModel:
         from the current accelerations by the linear map at the nominal
         geometry."""
         if q_tt is None:
-            q_tt = self.mbs.systemData.GetODE2Coordinates_tt()
-        return self._J_sensor @ np.asarray(q_tt)
+            q_tt = self.state()[2]
+        return self._J_sensor @ q_tt
 
     def wheel_loads(self) -> np.ndarray:
         """Vertical wheel-rail forces [N], 8 wheels (order of :attr:`wheel_names`),

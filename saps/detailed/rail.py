@@ -45,8 +45,11 @@ class Rail:
         self._zl, self._dzl = self.z.T.tolist(), self.dz.T.tolist()
         self._inv_h = 1.0 / self.h
         self._last = self.n - 1
-        # [z_1..z_n, dz_1..dz_n] per grid point, for :meth:`row`
-        self._rows = np.hstack([self.z, self.dz]).tolist()
+        # [z_1..z_n, dz_1..dz_n] of every grid point in one flat list, for
+        # :meth:`row` and :meth:`levels` (one list: a list per grid point
+        # would cost ~0.1 s per minute of run to build)
+        self._axles = self.z.shape[1]
+        self._flat = np.hstack([self.z, self.dz]).ravel().tolist()
 
     @classmethod
     def from_profile(cls, profile, speed, axle_positions, t_end, h, ramp):
@@ -73,12 +76,28 @@ class Rail:
         axles at once, with the same arithmetic (the fast path's pre-step)."""
         s = t * self._inv_h
         i = int(s)
+        m, f = 2 * self._axles, self._flat
         if i >= self._last:
-            return self._rows[-1]
+            return f[-m:]
         if i < 0:
-            return self._rows[0]
+            return f[:m]
         w = s - i
-        return [a + w * (b - a) for a, b in zip(self._rows[i], self._rows[i + 1])]
+        return [a + w * (b - a) for a, b in zip(f[i * m:(i + 1) * m], f[(i + 1) * m:(i + 2) * m])]
+
+    def levels(self, t: float) -> tuple:
+        """``([z_1..z_n], [dz_1..dz_n])`` (every axle) at ``t``: :meth:`row`
+        as two lists; on a grid point the grid values themselves, without
+        interpolating (the fast path's pre-step).  The solver's times are
+        the grid points ``k h`` up to the round-off of adding up the steps
+        (~1e-10 s after a minute): within 1e-6 h counts as on the grid."""
+        s = t * self._inv_h
+        k = int(s + 0.5)
+        n = self._axles
+        if abs(s - k) < 1e-6 and 0 <= k <= self._last:
+            i, f = 2 * n * k, self._flat
+            return f[i:i + n], f[i + n:i + 2 * n]
+        r = self.row(t)
+        return r[:n], r[n:]
 
     def at_times(self, t, j: int):
         """(level, rate) under axle ``j`` at the times ``t`` (array): :meth:`at`

@@ -198,20 +198,30 @@ def _solve(model, ss, step_hook):
     if fast is not None:
         fast.start(rail)           # the rail Reals at t = 0 (stale values corrupt q_tt(0))
     if step_hook is not None or model.semi_active or fast is not None:
+        get_time, get_q = sd.GetTime, sd.GetODE2Coordinates
+        get_v, get_a = sd.GetODE2Coordinates_t, sd.GetODE2Coordinates_tt
+        record_force = f_log.record if model.semi_active else None
+        read_state = step_hook is not None or fast is not None
+
         def pre_step(mbs_, t):
             # Exudyn passes the time at the END of the coming step; the state is
-            # the one at its start: give the hook that time (the sampling instant)
-            t0 = sd.GetTime(start_of_step)
+            # the one at its start: give the hook that time (the sampling instant).
+            # The state is read once, for the step log and the hook (model.state()).
+            t0 = get_time(start_of_step)
             try:
-                if fast is not None:
-                    fast.pre_step(sd, rail, t0, t)
-                if step_hook is not None:
-                    step_hook(t0, model)
+                if read_state:
+                    state = model.step_state = (get_q(), get_v(), get_a())
+                    if fast is not None:
+                        fast.pre_step(state, rail, t0, t)
+                    if step_hook is not None:
+                        step_hook(t0, model)
+                    model.step_state = None
             except BaseException as exc:      # Exudyn would only say "user function failed"
+                model.step_state = None
                 hook_error.append((t0, exc))
                 return False                  # stops the time integration
-            if model.semi_active:
-                f_log.record(t0, force=model._damper_force)   # replaced, never changed in place
+            if record_force is not None:
+                record_force(t0, force=model._damper_force)   # replaced, never changed in place
             return True
         mbs.SetPreStepUserFunction(pre_step)
     else:
