@@ -145,9 +145,8 @@ def simulate_detailed_case(params: VehicleParams, settings: RunSettings, design=
                             settle=settle, step_hook=hook, **solver)
     if hook is not None and len(hook.rec):
         rec, t_abs = hook.rec, res.t + settle
-        uref = rec.held_on(t_abs, "u_ref")
-        demand = rec.held_on(t_abs, "f_demand")
-        xhat = rec.held_on(t_abs, "x_hat")
+        held = rec.sample_index(t_abs)            # the sample held at each time (held_on)
+        uref, demand, xhat = (rec.array(k)[held] for k in ("u_ref", "f_demand", "x_hat"))
         n_d = demand.shape[1]
         F = np.array([res.channels[channel("damper_force", d + 1)] for d in range(n_d)]).T
         uapp = F.reshape(len(res.t), 4, -1).sum(axis=2)
@@ -156,7 +155,7 @@ def simulate_detailed_case(params: VehicleParams, settings: RunSettings, design=
             res.channels[channel("u_applied", j + 1)] = uapp[:, j]
         for d in range(n_d):
             res.channels[channel("damper_demand", d + 1)] = demand[:, d]
-        true = rec.held_on(t_abs, hook.true_states(model))
+        true = hook.true_states(model)[held]
         for i, name in enumerate(hook.estimate_names):
             res.channels[channel("estimate", name)] = xhat[:, i]
         for i, name in enumerate(design.model.states):
