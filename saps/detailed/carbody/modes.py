@@ -29,6 +29,12 @@ from .solver import solve_modes
 
 #: bump when the mesh, the element or the cached content changes
 CACHE_VERSION = "carbody-2"
+#: the last entry read from the disk cache, ``{path: ((mtime_ns, size), CarbodyModes)}``:
+#: a sweep worker builds the same car-body for every case, and reading its
+#: ~80 MB (mesh matrices and modes) took 0.04-0.2 s CPU and 0.2-0.8 s wall
+#: per build on the shared machine.  One entry only: it stays what a build
+#: holds anyway.  The returned object is shared: callers never change it.
+_MEMORY: dict = {}
 
 #: Craig-Bampton keeps the fixed-interface modes up to this factor times f_max
 #: (usual rule of component mode synthesis: 1.5-2 times the frequency range)
@@ -220,9 +226,15 @@ def carbody_modes(params: VehicleParams, config: CarbodyConfig | None = None,
     folder = Path(cache_dir) if cache_dir is not None else default_cache_dir()
     path = folder / f"carbody-{key}.npz"
     if cache and path.exists():
+        stamp = _stamp(path)
+        hit = _MEMORY.get(path)
+        if hit is not None and hit[0] == stamp:
+            return hit[1]
         try:
             out = _from_entry(*load_entry(path, CACHE_VERSION, _BIG))
             out.cache_path, out.key = path, key
+            _MEMORY.clear()
+            _MEMORY[path] = (stamp, out)
             return out
         except Exception:          # damaged or foreign file: rebuild and overwrite
             pass
@@ -235,6 +247,12 @@ def carbody_modes(params: VehicleParams, config: CarbodyConfig | None = None,
         except OSError:
             pass                  # a read-only cache folder only costs the rebuild
     return out
+
+
+def _stamp(path: Path) -> tuple:
+    """``(mtime_ns, size)`` of a cache entry: a rewritten entry is read again."""
+    st = path.stat()
+    return st.st_mtime_ns, st.st_size
 
 
 def _check_settings(method, converter, f_max, n_modes):
