@@ -158,15 +158,21 @@ class Result:
 
 
 # ------------------------------------------------------------------ the recorder
+#: rows per preallocated block of a :class:`Recorder`'s arrays
+RECORD_BLOCK = 4096
+
+
 class Recorder:
     """Per-sample history of a run by name, then arrays (FilterPy's ``Saver``).
 
-    ``record(t, u_ref=..., x_hat=...)`` at each controller sample keeps the
-    values **by reference** (no copy: the controller, the LQG and the
-    dampers replace their arrays at every step, they never change them in
-    place; record a copy of anything that is changed in place).  Afterwards
-    :meth:`array` stacks one name over the samples and :meth:`held_on`
-    holds it (zero order) onto a time grid.
+    ``record(t, u_ref=..., x_hat=...)`` at each controller sample copies the
+    values into preallocated float blocks of :data:`RECORD_BLOCK` rows per
+    name (the first sample fixes each name's shape; every sample gives the
+    same names).  Keeping the arrays by reference and stacking them at the
+    end was measured to cost ~0.1 s per name for the 61 000 samples of a
+    one-minute detailed run (the arrays lie scattered, cache-cold).
+    Afterwards :meth:`array` stacks one name over the samples and
+    :meth:`held_on` holds it (zero order) onto a time grid.
 
     >>> rec = Recorder()
     >>> rec.record(0.0, u=np.array([1.0, 2.0]))
@@ -177,19 +183,41 @@ class Recorder:
 
     def __init__(self):
         self.times: list[float] = []
-        self._values: dict[str, list] = {}
+        self._values: dict[str, list] = {}       # name -> blocks (RECORD_BLOCK, *shape)
+        self._cols: dict[str, list] = {}         # name -> [shape, current block]
 
     def record(self, t: float, **values) -> None:
         n = len(self.times)
-        self.times.append(t)
+        i = n % RECORD_BLOCK
+        cols = self._cols
+        if not n:
+            for name, v in values.items():
+                block = np.empty((RECORD_BLOCK,) + np.shape(v))
+                self._values[name] = [block]
+                cols[name] = [np.shape(v), block]
+        else:
+            if len(values) != len(cols):
+                self._names_changed(values)
+            if not i:                              # the blocks are full: the next ones
+                for name, c in cols.items():
+                    c[1] = np.empty((RECORD_BLOCK,) + c[0])
+                    self._values[name].append(c[1])
         for name, v in values.items():
-            col = self._values.get(name)
-            if col is None:
-                if n:
-                    raise SapsInputError("a new name after the first sample", key=name,
-                                         allowed=", ".join(self._values))
-                col = self._values[name] = []
-            col.append(v)
+            c = cols.get(name)
+            if c is None:
+                self._names_changed(values)
+            if (v.shape if type(v) is np.ndarray else np.shape(v)) != c[0]:
+                raise SapsInputError("the shape of a name changed", key=name, value=np.shape(v),
+                                     allowed=str(c[0]))
+            c[1][i] = v
+        self.times.append(t)
+
+    def _names_changed(self, values):
+        new = [k for k in values if k not in self._cols]
+        raise SapsInputError("a new name after the first sample" if new else
+                             "a name missing after the first sample",
+                             key=(new or [k for k in self._cols if k not in values])[0],
+                             allowed=", ".join(self._cols))
 
     def __len__(self) -> int:
         return len(self.times)
@@ -203,12 +231,14 @@ class Recorder:
         return np.asarray(self.times, float)
 
     def array(self, name: str) -> np.ndarray:
-        """One name over every sample, shape ``(n_samples, ...)``."""
+        """One name over every sample, shape ``(n_samples, ...)`` (a copy)."""
         try:
-            return np.array(self._values[name], float)
+            blocks = self._values[name]
         except KeyError:
             raise SapsInputError("nothing recorded under this name", key=name,
                                  allowed=", ".join(self._values) or "(nothing recorded)") from None
+        n = len(self.times)
+        return np.concatenate(blocks)[:n] if len(blocks) > 1 else blocks[0][:n].copy()
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {"t": self.t, **{n: self.array(n) for n in self._values}}

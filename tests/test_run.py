@@ -104,6 +104,27 @@ def test_recorder_holds_each_sample_until_the_next():
         rec.record(0.3, u=np.zeros(2), x=0.0, y=1.0)
 
 
+def test_recorder_blocks_keep_every_sample_and_refuse_changed_names_or_shapes():
+    """Across block boundaries the arrays are the samples themselves (copies:
+    changing a recorded array afterwards changes nothing); a missing name or a
+    changed shape is refused instead of leaving an unset or broadcast row."""
+    from saps.run import RECORD_BLOCK
+    rng = np.random.default_rng(3)
+    rec, rows = Recorder(), []
+    buf = np.zeros(3)
+    for k in range(2 * RECORD_BLOCK + 5):
+        buf[:] = rng.standard_normal(3)              # changed in place after recording
+        rec.record(0.001 * k, a=buf, s=float(k))
+        rows.append(buf.copy())
+    np.testing.assert_array_equal(rec.array("a"), np.array(rows))
+    np.testing.assert_array_equal(rec.array("s"), np.arange(2 * RECORD_BLOCK + 5.0))
+    for bad, why in (({"a": np.zeros(3)}, "missing"), ({"a": 1.0, "s": 0.0}, "shape"),
+                     ({"a": np.zeros(3), "z": 0.0}, "new name")):
+        with pytest.raises(SapsInputError, match=why):
+            rec.record(99.0, **bad)
+    assert len(rec) == 2 * RECORD_BLOCK + 5 and len(rec.array("a")) == len(rec)
+
+
 def test_the_reduced_closed_loop_records_what_the_controller_did():
     """The recorded damper demand is Eq. 2 of the recorded reference and speed."""
     from saps.damper import clipped_force

@@ -221,7 +221,7 @@ def _solve(model, ss, step_hook):
                 hook_error.append((t0, exc))
                 return False                  # stops the time integration
             if record_force is not None:
-                record_force(t0, force=model._damper_force)   # replaced, never changed in place
+                record_force(t0, force=model._damper_force)
             return True
         mbs.SetPreStepUserFunction(pre_step)
     else:
