@@ -121,7 +121,7 @@ class DetailedModel:
     @_rail.setter
     def _rail(self, rail):
         self._rail_holder.current = rail
-        if self._fast is not None:            # the contacts read the rail from Reals
+        if self._fast is not None:            # the contacts read the rail from symbolic Vectors
             self._fast.set_rail(rail, 0.0)
 
     # ---- coordinates

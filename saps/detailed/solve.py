@@ -196,7 +196,7 @@ def _solve(model, ss, step_hook):
     start_of_step = exu.ConfigurationType.StartOfStep
     fast, rail = model._fast, model._rail
     if fast is not None:
-        fast.start(rail)           # the rail Reals at t = 0 (stale values corrupt q_tt(0))
+        fast.start(rail)           # the rail Vectors at t = 0 (stale values corrupt q_tt(0))
     if step_hook is not None or model.semi_active or fast is not None:
         get_time, get_q = sd.GetTime, sd.GetODE2Coordinates
         get_v, get_a = sd.GetODE2Coordinates_t, sd.GetODE2Coordinates_tt
