@@ -97,7 +97,7 @@ def solver_timers(p, s, design):
         solve.dynamic_settings, vehicle.build_detailed = orig_settings, orig_build
     solver = box["model"].mbs.sys["dynamicSolver"]
     tm, it = solver.timer, solver.it
-    steps = it.newtonStepsCount and int(round((s.duration + SETTLE) / s.dt))
+    steps = int(round((s.duration + SETTLE) / s.dt))
     names = ("ODE2RHS", "massMatrix", "newtonIncrement", "AERHS", "reactionForces",
              "integrationFormula", "totalJacobian", "factorization", "python", "postNewton",
              "writeSolution", "overhead", "total")
