@@ -159,6 +159,7 @@ class SemiActiveDampers(WheelsetSharing):
         self._scalar_law = (1.0 / self.per_wheelset, -float(self.d_min), -float(self.d_max),
                             float(self.alpha), float(self.mean_factor),
                             tuple((d, d // self.per_wheelset) for d in range(self.n)))
+        self._force_lag = self.lag == "force"
         self.reset()
 
     @classmethod
@@ -191,9 +192,8 @@ class SemiActiveDampers(WheelsetSharing):
         is exact for a held demand).  ``self.force`` is the lag state at the
         end of the step.
         """
-        fd = _signed_clip(f_ref, v, self._m_dmin, self._m_dmax)     # Eq. 2
-        self.demand = fd
-        if self.lag == "force":
+        fd = self.demand = _signed_clip(f_ref, v, self._m_dmin, self._m_dmax)     # Eq. 2
+        if self._force_lag:
             diff = self.force - fd
             self.force = fd + diff * self._alpha
             return fd + diff * self._mean
@@ -336,6 +336,8 @@ class SAPSController:
         else:
             self.dampers = sad
         self.active = actuator == "active"
+        #: the ideal semi-active dampers (the lean path of :meth:`step` without faults)
+        self._plain = actuator == "semi-active"
         self.K = design.K
         sa = params.semi_active_damper
         self._band = (sad.d_min, sad.d_max)
@@ -388,6 +390,14 @@ class SAPSController:
         ``stroke``: damper elongations from the static position (MR dampers
         only; without it they integrate the speeds)."""
         sup = self.supervisor
+        d = self.dampers
+        if sup is None and self._plain and x_true is None:
+            # the common case (ideal semi-active dampers, no faults): the same
+            # arithmetic as below, with fewer calls (it runs at every sample)
+            self.uref = uref = self.lqg.step(ys, self.u)
+            f, self.u = d.update_wheelsets(uref, v)
+            self.force = f
+            return f
         if sup is not None:
             ys, lost = sup.sensors(ys)
             if lost:
@@ -397,11 +407,6 @@ class SAPSController:
         uref = self.lqg.step(ys, self.u)
         if x_true is not None:
             uref = -(self.K @ x_true)
-        d = self.dampers
-        if sup is None and self.actuator == "semi-active":      # the common case, one call
-            f, self.u = d.update_wheelsets(uref, v)
-            self.uref, self.force = uref, f
-            return f
         fref = d.share_reference(uref)
         if sup is not None:
             f = self._supervised_forces(sup, fref, v, stroke)
