@@ -237,17 +237,16 @@ WHY = {
                      "so at most one of the paper's four coupled bending modes can be matched; "
                      "the others need the converter and the shell structure of a detailed "
                      "car-body (parameters.md §2.3)",
-    "band_8_16": "the detailed bogie-pitch modes carry wheelset surge and little car-body "
-                 "bending (docs/detailed_modes.md), so bogie-pitch control reaches the bending "
-                 "mode less than in the paper's FMBS",
+    "band_8_16": "q weights the one bending mode of the 7-DOF-Coupling design model (11.9 Hz); "
+                 "in the detailed plant the first bending is spread over three coupled modes "
+                 "(7.9, 10.9, 11.8 Hz, docs/detailed_modes.md), so q alone reaches part of it",
     "nmvz_paper_weights": "the paper's weights were tuned for its vehicle (Table A.1 is "
                           "missing): here the rigid car-body weights swamp the bending weight "
                           "and the reference forces far exceed what the semi-active dampers "
                           "can give; the plant also differs from the design model "
                           "(docs/status.md)",
     "nmvz_front": "at the front the clipping to d_min..d_max and the 10 ms lag cap the "
-                  "reduction (the ideal actuator, --dampers active, reaches about -70 %; "
-                  "docs/status.md)",
+                  "reduction (docs/status.md: semi-active vs active on the reduced plant)",
     "nmvz_tuned": "the controller sees a plant that differs from its design model (more FE "
                   "modes, bogie modes with wheelset surge), on top of the clipping and lag "
                   "(docs/status.md)",
@@ -255,8 +254,10 @@ WHY = {
                   "force follows (docs/status.md)",
     "peak_speed": "the broadband track input grows with speed, so the passive N_MVz keeps "
                   "rising past the 230 km/h slab resonance (docs/status.md)",
-    "calibration": "fitted to the assumed FE car-body (the paper gives no car-body drawing); "
-                   "not explained further (docs/status.md)",
+    "calibration": "the FE bending is split over three coupled modes by the converter absorber "
+                   "and the bogies (docs/detailed_modes.md); one beam mode fitted to the FE "
+                   "car-body's response covers the split with a larger damping ratio (our "
+                   "reading, not separated further)",
 }
 
 
