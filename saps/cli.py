@@ -457,8 +457,15 @@ def _fault_cases(text, common):
 
 
 def cmd_results(args):
-    from .store import ResultStore, format_report
+    from .store import CASES, MANIFEST, ResultStore, format_report
     store = ResultStore(args.dir, create=False)
+    if not ((store.path / MANIFEST).exists() or (store.path / CASES).is_dir()):
+        hint = (f"; {store.path / 'store'} is one (a `saps paper` folder holds its store there)"
+                if (store.path / "store" / MANIFEST).exists() else "")
+        raise SapsInputError("not a result store: it has neither a manifest nor case files" + hint,
+                             key="dir", value=str(store.path),
+                             allowed="a folder written by `saps sweep --out DIR` (or DIR/store "
+                                     "of `saps paper --out DIR`)")
     if args.repair:
         r = store.repair_manifest()
         print(f"rebuilt {store.path / 'manifest.json'} from the case files: {r['listed']} cases "

@@ -385,6 +385,16 @@ def test_results_on_a_file_names_the_positional(capsys, tmp_path):
     assert code == 2 and "error: DIR: " in err and "error: --out" not in err and str(f) in err
 
 
+def test_results_on_a_folder_that_is_not_a_store(capsys, tmp_path):
+    code, _, err = run(capsys, "results", tmp_path)
+    assert code == 2 and "not a result store" in err and str(tmp_path) in err
+    # a paper folder: the message points at its store
+    (tmp_path / "store").mkdir()
+    (tmp_path / "store" / "manifest.json").write_text("{}")
+    code, _, err = run(capsys, "results", tmp_path)
+    assert code == 2 and str(tmp_path / "store") + " is one" in err
+
+
 @pytest.mark.parametrize("argv", [["run", "--speed", "100", "--speed", "200"],
                                   ["scan", "--amplitude", "1e-3", "--amplitude", "2e-3"],
                                   ["sweep", "--out", "a", "--out", "b"]])
