@@ -122,6 +122,9 @@ def _case(args, **fields):
                              allowed=f"--weights alone (without --controller {controller})")
     opts = {name: getattr(args, name) for name in Case.field_names()
             if getattr(args, name, None) is not None}
+    if isinstance(opts.get("perturb"), list):          # --perturb KEY=FACTOR, repeated
+        from .uncertainty import parse_perturb
+        opts["perturb"] = parse_perturb(",".join(opts["perturb"]))
     if weights is not None:
         opts["weights"], opts["controller"] = parse_weights(weights), "custom"
     if getattr(args, "rate", None) is not None:
@@ -412,17 +415,20 @@ def cmd_sweep(args):
     design_models = _parse_names("design_model", args.design_model)
     if args.jobs is not None:
         validate.integer("jobs", args.jobs, lo=1)
+    crossed = ("model", "speed_kmh", "seed", "controller", "design_model", "payload", "lag_time")
     base = _case(argparse.Namespace(**{k: v for k, v in vars(args).items()
-                                       if k not in ("model", "speed_kmh", "seed", "controller",
-                                                    "design_model")}))
+                                       if k not in crossed}))
     options = {k: v for k, v in base.to_dict().items()
-               if k not in ("model", "speed_kmh", "seed", "controller", "design_model",
-                            "weights", "duration", "track")}
+               if k not in (*crossed, "weights", "duration", "track")}
+    knobs = [(F, T) for F in _knob_values("payload", args.payload)
+             for T in _knob_values("lag_time", args.lag_time)]
     cases = []
     for faults in _fault_cases(args.fault_cases, base.faults):
-        cases += expand_cases(models, validate.no_duplicates("speed_kmh", speeds), controllers,
-                              design_models=design_models, seeds=seeds, duration=base.duration,
-                              track=base.track, **{**options, "faults": faults})
+        for F, T in knobs:
+            cases += expand_cases(models, validate.no_duplicates("speed_kmh", speeds),
+                                  controllers, design_models=design_models, seeds=seeds,
+                                  duration=base.duration, track=base.track,
+                                  **{**options, "faults": faults, "payload": F, "lag_time": T})
     validate.case_count("cases", len(cases))
     cases = list(dict.fromkeys(cases))
     s = run_sweep(cases, args.out, vehicle=args.vehicle, jobs=args.jobs,
@@ -434,6 +440,13 @@ def cmd_sweep(args):
     else:
         print(format_summary(s))
     return 130 if s.interrupted else (EXIT_SIMULATION if s.failed else 0)
+
+
+def _knob_values(name, text):
+    """The values of a sweep's knob (``[None]``: not given, the vehicle file's)."""
+    if text is None:
+        return [None]
+    return validate.no_duplicates(name, validate.value_list(name, text))
 
 
 def _fault_cases(text, common):
@@ -497,6 +510,30 @@ def cmd_paper(args):
     print(f"saps paper: {r['n_cases']} cases ({s.skipped} already done, {s.ok} run, {s.failed} failed) "
           f"on the {args.plant} plant; report {rep.html} (and .pdf); wall time "
           f"{time.perf_counter() - t0:.0f} s")
+    return 130 if s.interrupted else (EXIT_SIMULATION if s.failed else 0)
+
+
+def cmd_study(args):
+    import time
+    from .robustness import build_study_report, load_config, run_study
+    t0 = time.perf_counter()
+    cfg = load_config(args.config)
+    if cfg.get("kind") != args.name:
+        raise SapsInputError("the study config is not of this study", source=cfg["_source"],
+                             key="kind", value=cfg.get("kind"), allowed=args.name)
+    if args.jobs is not None:
+        validate.integer("jobs", args.jobs, lo=1)
+    out = validate.output_folder("out", args.out)
+    for name in ("report.html", "report.pdf", "robustness.json", "stability.json"):
+        validate.output_file("out", out / name)
+    _vehicle(args)
+    r = run_study(out, cfg, vehicle=args.vehicle, jobs=args.jobs, scheduler=args.scheduler,
+                  progress=not args.no_progress)
+    html = build_study_report(out, out / "report.html", vehicle=args.vehicle)
+    s = r["sweep"]
+    print(f"saps study {args.name}: {r['n_cases']} cases ({s.skipped} already done, {s.ok} run, "
+          f"{s.failed} failed); report {html} (and .pdf); wall time "
+          f"{time.perf_counter() - t0:.0f} s (all invocations: {r['meta']['wall_time_s']:.0f} s)")
     return 130 if s.interrupted else (EXIT_SIMULATION if s.failed else 0)
 
 
@@ -702,11 +739,31 @@ def build_parser() -> argparse.ArgumentParser:
                              "generalised force, symbolic contacts) or connectors (the reference "
                              "path: every element its own connector)")
 
+    def add_knobs(sp, lists=False):
+        """The uncertainty knobs (saps.uncertainty): the plant's vehicle only."""
+        from .uncertainty import LAG_RANGE
+        many = " (a comma list or A:B:STEP: one case per value)" if lists else ""
+        sp.add_argument("--payload", type=str if lists else float, default=None,
+                        metavar="F" + (",F" if lists else ""),
+                        help="share of the vehicle file's [payload] on the car-body, 0 = tare "
+                             ".. 1 = full" + many + "; the controller stays designed on the "
+                             "nominal vehicle")
+        sp.add_argument("--lag-time", dest="lag_time", type=str if lists else float, default=None,
+                        metavar="S" + (",S" if lists else ""),
+                        help="the dampers' T_r of Eq. 3, {:g}..{:g} s".format(*LAG_RANGE) + many)
+        sp.add_argument("--perturb", action="append", default=None, metavar="KEY=FACTOR",
+                        help="scale a real-valued vehicle-file value section.key by FACTOR > 0 "
+                             "for the plant (e.g. yaw_damper.damping=1.5); repeat for several")
+
     sp = add("run", "time simulation of one case on a synthesized track", cmd_run)
     sp.add_argument("--model", choices=("classic", "coupling", "detailed", "detailed-linear"),
                     default="coupling")
     add_controller(sp)
     add_plant_options(sp)
+    add_knobs(sp)
+    sp.add_argument("--speed-profile", dest="speed_profile", default=None, metavar="V0:V1:T[:T0]",
+                    help="a speed ramp from V0 to V1 km/h over T s (after T0 s at V0); "
+                         "--speed is then ignored (the run starts at V0)")
     sp.add_argument("--estimator", choices=("kalman", "true"), default="kalman",
                     help="state for the LQR: Kalman estimate, or the true state (diagnostic)")
     sp.add_argument("--speed", dest="speed_kmh", type=float, required=True, metavar="KMH",
@@ -771,6 +828,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--track", default=DEFAULT_TRACK, metavar="SPEC")
     sp.add_argument("--rate", type=float, default=1000.0, metavar="HZ")
     add_plant_options(sp)
+    add_knobs(sp, lists=True)
     sp.add_argument("--fault-cases", metavar="F,F,...",
                     help="one case per entry (with the --fault ones): a fault SPEC, or none "
                          "for the healthy controller; a sweep over single faults")
@@ -796,6 +854,16 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--plant", choices=("detailed", "coupling", "classic"), default="detailed")
     sp.add_argument("--duration", type=float, default=60.0, metavar="S")
     sp.add_argument("--seeds", default="1,2,3", metavar="N,N,...")
+    sp.add_argument("--jobs", type=int, default=None, metavar="N")
+    sp.add_argument("--scheduler", metavar="ADDRESS")
+    sp.add_argument("--no-progress", action="store_true")
+
+    sp = add("study", "run a study beyond the paper into a resumable store, then its report "
+                      "(robustness: studies/robustness.toml)", cmd_study)
+    sp.add_argument("name", choices=("robustness",), metavar="NAME", help="robustness")
+    sp.add_argument("--config", metavar="FILE.toml", default=None,
+                    help="the study config (default studies/NAME.toml)")
+    sp.add_argument("--out", default="results/robustness", metavar="DIR")
     sp.add_argument("--jobs", type=int, default=None, metavar="N")
     sp.add_argument("--scheduler", metavar="ADDRESS")
     sp.add_argument("--no-progress", action="store_true")

@@ -241,3 +241,34 @@ def detailed_mode_drawing(model, mode, n_max: int = 120) -> ModeDrawing:
               "converter": dict(color="C2", ls="none", marker="s", ms=12)}
     title = f"{mode.frequency_hz:.2f} Hz, zeta {mode.damping_ratio:.3f}: {mode.label}"
     return ModeDrawing(title=title, lines=lines, styles=styles)
+
+
+def plot_robustness(controller: str, s: dict, res: dict, mc_statistics):
+    """Fig. 15 style for one controller of the robustness study
+    (:mod:`saps.robustness`): N_MVz over speed, front and centre, one curve
+    per condition, the passive nominal vehicle for reference, and the Monte
+    Carlo mean with its 5-95 % band at the Monte Carlo speeds."""
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=False)
+    speeds = s["speeds"]
+    for ax, pos in zip(axes, ("front", "centre")):
+        y0 = [res["cond"].get(("nominal", "passive", v), {}).get(pos, np.nan) for v in speeds]
+        ax.plot(speeds, y0, color="0.5", ls="--", label="passive, nominal")
+        for name in s["conditions"]:
+            y = [res["cond"].get((name, controller, v), {}).get(pos, np.nan) for v in speeds]
+            ax.plot(speeds, y, marker="o", ms=3, label=name)
+        sts = [(v, mc_statistics(res, s, controller, v, pos)) for v in s["mc_speeds"]]
+        sts = [(v, st) for v, st in sts if st is not None]
+        if sts:
+            v = np.array([a for a, _ in sts])
+            m = np.array([st["mean"] for _, st in sts])
+            err = np.array([[st["mean"] - st["p5"] for _, st in sts],
+                            [st["p95"] - st["mean"] for _, st in sts]])
+            ax.errorbar(v, m, yerr=err, fmt="s", color="k", capsize=4, ms=4,
+                        label=f"Monte Carlo ({sts[0][1]['n']} vehicles): mean, 5-95 %")
+        ax.set_xlabel("speed [km/h]")
+        ax.set_ylabel(f"N_MVz {pos}")
+        ax.set_title(f"{controller}: car-body {pos}", fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.set_ylim(bottom=0)
+    axes[0].legend(fontsize=7)
+    return fig

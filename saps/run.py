@@ -330,6 +330,37 @@ def _check_d_min(name, value):
     return None if value is None else validate.non_negative(name, value, "N s/m")
 
 
+def _check_payload(name, value):
+    from .uncertainty import check_payload
+    return None if value is None else check_payload(name, value)
+
+
+def _check_lag_time(name, value):
+    from .uncertainty import check_lag_time
+    return None if value is None else check_lag_time(name, value)
+
+
+def _check_perturb(name, value):
+    from .uncertainty import check_perturb
+    return None if value is None else check_perturb(name, value)
+
+
+def _canonical_perturb(value):
+    """``{key: factor}`` or pairs as sorted pairs with float factors (one case,
+    one id); left as given where they do not check, for :meth:`Case.check`."""
+    if value is None:
+        return None
+    from .uncertainty import check_perturb
+    try:
+        return tuple((k, float(f"{f:.12g}")) for k, f in check_perturb("perturb", value))
+    except SapsInputError:
+        try:                                   # still hashable, for Case.check to report
+            return tuple(sorted((str(k), f) for k, f in (value.items() if isinstance(value, dict)
+                                                         else value)))
+        except (TypeError, ValueError):
+            return value
+
+
 def _param(default, check: Callable, *, since: int = 1, doc: str = ""):
     """A :class:`Case` field: its default, its check ``check(name, value)``, and the
     store format it came with (``since > 1``: left out of the case dict at its
@@ -386,6 +417,17 @@ class Case:
     d_min: float | None = _param(None, _check_d_min, since=2,
                                  doc="off-state of the ideal dampers [N s/m] "
                                      "(default: the vehicle file's)")
+    # issue 14: the uncertainty knobs (saps.uncertainty.changed_vehicle): they change
+    # the plant's vehicle only, the controller stays designed on the nominal one
+    payload: float | None = _param(None, _check_payload, since=2,
+                                   doc="share of the vehicle file's [payload] on the car-body, "
+                                       "0 = tare .. 1 = full")
+    lag_time: float | None = _param(None, _check_lag_time, since=2,
+                                    doc="the dampers' T_r of Eq. 3 [s] (default: the vehicle "
+                                        "file's)")
+    perturb: tuple | None = _param(None, _check_perturb, since=2,
+                                   doc="((section.key, factor), ...) sorted: vehicle-file values "
+                                       "scaled for the plant")
 
     def __post_init__(self):
         s = object.__setattr__
@@ -404,9 +446,12 @@ class Case:
         if isinstance(self.seed, np.integer):
             s(self, "seed", int(self.seed))
         s(self, "faults", _canonical_faults(self.faults))
-        if isinstance(self.d_min, (int, float, np.number)) and not isinstance(self.d_min, bool):
-            v = float(self.d_min)
-            s(self, "d_min", float(f"{v:.12g}") if math.isfinite(v) else v)
+        for name in ("d_min", "payload", "lag_time"):
+            v = getattr(self, name)
+            if isinstance(v, (int, float, np.number)) and not isinstance(v, (bool, np.bool_)):
+                v = float(v)
+                s(self, name, float(f"{v:.12g}") if math.isfinite(v) else v)
+        s(self, "perturb", _canonical_perturb(self.perturb))
         if self.controller == "passive":
             # the passive vehicle has no controller: nothing for faults, a fallback
             # or an off-state to act on (a sweep crosses them with its passive case)
@@ -439,6 +484,8 @@ class Case:
             d["parameters"] = dict(self.parameters) if self.parameters is not None else None
         if "faults" in d:
             d["faults"] = list(d["faults"])
+        if d.get("perturb") is not None:
+            d["perturb"] = dict(d["perturb"])
         return d
 
     @classmethod
@@ -513,6 +560,16 @@ class Case:
             out["d_min"] = self.d_min
         return out
 
+    def plant_vehicle(self, params):
+        """The vehicle the plant runs: ``params`` changed by the case's
+        ``perturb``, ``payload`` and ``lag_time`` (in this order,
+        :func:`saps.uncertainty.changed_vehicle`); ``params`` itself without them."""
+        if self.payload is None and self.lag_time is None and not self.perturb:
+            return params
+        from .uncertainty import changed_vehicle
+        return changed_vehicle(params, payload_share=self.payload, lag=self.lag_time,
+                               factors=self.perturb)
+
     def run_settings(self) -> RunSettings:
         profile = None
         if self.speed_profile is not None:
@@ -537,6 +594,10 @@ class Case:
         if self.faults:
             parts.insert(-2, "+".join(self.faults) + ("" if self.fallback == "observer"
                                                        else f"-fallback-{self.fallback}"))
+        knobs = [f"payload{self.payload:g}" if self.payload is not None else "",
+                 f"Tr{1e3 * self.lag_time:g}ms" if self.lag_time is not None else "",
+                 f"perturbed{len(self.perturb)}" if self.perturb else ""]
+        parts[-2:-2] = [k for k in knobs if k]
         return "_".join(re.sub(r"[^A-Za-z0-9.+-]+", "-", str(p)) for p in parts)
 
 
@@ -649,17 +710,23 @@ def design_controller(case: Case, params):
 def simulate_case(case: Case, params) -> tuple[Result, object]:
     """Run one case on its plant: ``(result, controller)``.
 
-    The case is checked, its controller designed (:func:`design_controller`),
-    the plant looked up and run, and the result checked for NaN and inf.
+    The case is checked, its controller designed (:func:`design_controller`)
+    on ``params``, the plant looked up and run on :meth:`Case.plant_vehicle`
+    (``params`` changed by the uncertainty knobs of the case), and the result
+    checked for NaN and inf.
     A plant hands :meth:`Case.controller_options` (MR command law, faults,
     fallback, off-state) to :class:`saps.damper.SAPSController`; the case
     itself goes into ``result.meta["case"]`` (the run JSON records it).
     """
     case = case.resolved().check()
     plant = get_plant(case.model)
+    vehicle = case.plant_vehicle(params)          # the uncertainty knobs: the plant only
     controller = design_controller(case, params)
-    result = plant(case, params, controller)
+    result = plant(case, vehicle, controller)
     result.meta["case"] = case.to_dict()
+    if vehicle is not params:
+        result.meta["design_vehicle"] = params.source
+        result.meta["design_vehicle_digest"] = vehicle_digest(params)
     if case.d_min is not None:
         result.meta["d_min"] = case.d_min
     return result.check_finite(f"the {case.model} plant"), controller
@@ -724,6 +791,9 @@ def run_summary(result: Result, evaluation: dict, params=None) -> dict:
            "vehicle_digest": result.meta.get("vehicle_digest")}
     if "case" in result.meta:
         out["case"] = result.meta["case"]
+    if "design_vehicle_digest" in result.meta:      # the knobs changed the plant's vehicle
+        out["design_vehicle"] = result.meta["design_vehicle"]
+        out["design_vehicle_digest"] = result.meta["design_vehicle_digest"]
     if params is not None:
         stats = damper_statistics(result, params)
         if stats is not None:

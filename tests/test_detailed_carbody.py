@@ -284,6 +284,36 @@ def test_craig_bampton_basis_has_interface_modes_and_bounds_free_free(mini, capf
     assert cm.frequencies[1] == pytest.approx(free.frequencies[1], rel=0.04)
 
 
+def test_payload_lowers_the_fe_bending_mode(mini):
+    """The payload knob on the FE car-body (issue 14): ``payload()`` raises
+    ``carbody.mass``, which the FE builder smears as non-structural mass by
+    the [nonstructural] fractions, at unchanged stiffness; the modes of the
+    new mass have their own cache entry.  Two references for the bare body:
+    (a) the Rayleigh quotient of the nominal mode with the added mass matrix,
+    f/f0 = (1 + phi^T dM phi / phi^T M phi)^-1/2 (exact to first order in the
+    change of the mode shape: 0.2 %); (b) the uniform-mass formula of
+    saps.uncertainty, sqrt(m / (m + F m_p)) with m the bare car-body, which
+    holds when the payload is spread over the mode like the body's own mass;
+    it is not (the non-structural fractions differ from the structure's
+    distribution: here its modal share is 1.10 x its mass share), so 3 %.
+    The mini body (12 m, 16.3 t) takes the full 7.04 t: +43 %, a hard case."""
+    from saps.uncertainty import payload
+    params, cfg, m0 = mini["params"], mini["cfg"], mini["modes"]
+    full = payload(params, 1.0)
+    m1 = cb.carbody_modes(full, cfg, n_modes=6, cache_dir=mini["cache"])
+    assert m1.key != m0.key and not m1.from_cache
+    assert m1.mass == pytest.approx(m0.mass + params.payload.mass, rel=1e-12)
+    f0, f1 = (m.first("vertical bending").frequency for m in (m0, m1))
+    fe0, fe1 = cb.build_carbody_fe(params, cfg), cb.build_carbody_fe(full, cfg)
+    assert abs(fe1.K - fe0.K).max() == 0.0                       # the stiffness is unchanged
+    phi = m0.modes[:, m0.first("vertical bending").index]
+    rq = (phi @ ((fe1.M - fe0.M) @ phi)) / (phi @ (fe0.M @ phi))
+    assert f1 / f0 == pytest.approx((1 + rq) ** -0.5, rel=2e-3)
+    m_bare = params.carbody.mass - params.converter.mass
+    assert f1 / f0 == pytest.approx(np.sqrt(m_bare / (m_bare + params.payload.mass)), rel=0.03)
+    assert f1 / f0 < 0.9
+
+
 def test_match_bending_frequency_rescales_stiffness(tmp_path):
     params, cfg = mini_case()
     d = cfg.model_dump(exclude={"source", "digest"})

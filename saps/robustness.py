@@ -1,0 +1,477 @@
+r"""Beyond the paper: every controller under payload, damper lag and vehicle scatter (issue 14).
+
+The study config (``studies/robustness.toml``) names the plant, the
+controllers, the speeds, the conditions and the Monte Carlo; the cases are
+made here from the current default vehicle and presets (:func:`study_cases`),
+run through the one run path into a resumable result store
+(:func:`run_study`, ``saps study robustness --out DIR``), and read back into
+the report section (:func:`robustness_section`)::
+
+    conditions (x speeds x controllers)      Monte Carlo (x mc speeds x controllers)
+    ───────────────────────────────────      ───────────────────────────────────────
+    nominal vehicle                          vehicle i = nominal with each key of
+    full payload        (Case.payload)         [monte_carlo] keys x (1 + s u_ik),
+    T_r 5 ms, 30 ms     (Case.lag_time)        u_ik ~ U(-1, 1), rng([seed, i]),
+                                               s = spread   (Case.perturb)
+    spot checks: the nonlinear detailed plant at one speed, nominal vehicle
+
+Every controller is designed on the nominal vehicle (the design model is the
+7-DOF-Coupling model of the vehicle file); only the plant gets the changed
+vehicle (:meth:`saps.run.Case.plant_vehicle`).  The passive vehicle runs on
+the same changed vehicle, so ``N_MVz / N_MVz(passive, same vehicle)`` is the
+controller's own effect.
+
+Statistics over the Monte Carlo vehicles: the mean, the 5 % and 95 %
+percentiles (``numpy.percentile``, linear interpolation between order
+statistics) and the worst (largest) value.
+
+Linear stability (issue 14: "hinf is stable for every Monte Carlo vehicle
+and every payload and lag case"): for every controller of the ``hinf``
+kind, the sampled loop of its discrete controller on the 7-DOF-Coupling
+model of each changed vehicle, with that vehicle's T_r as the actuator lag
+(:func:`saps.linear_controller.spectral_radius`, ideal actuator otherwise);
+stable when the spectral radius is < 1.  That is the check every design
+passes on its nominal design model, repeated on each study vehicle.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from .errors import SapsInputError
+
+POSITIONS = ("front", "centre")
+CONFIG = Path(__file__).resolve().parent.parent / "studies" / "robustness.toml"
+_KNOBS = ("payload", "lag_time")
+_DEFAULTS = {"plant": "detailed-linear", "duration": 60.0, "seed": 1, "dt": 1e-3,
+             "conditions": {"nominal": {}}, "spot_checks": {}}
+
+
+# ------------------------------------------------------------------ the config
+def load_config(path=None) -> dict:
+    """The study config (TOML), checked by :func:`settings`."""
+    path = Path(path) if path is not None else CONFIG
+    try:
+        cfg = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise SapsInputError("study config not found", source=str(path)) from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise SapsInputError(f"not a valid TOML file: {exc}", source=str(path)) from None
+    cfg["_source"] = str(path)
+    settings(cfg)
+    return cfg
+
+
+def _speeds(spec) -> list[float]:
+    from . import validate
+    text = spec if isinstance(spec, str) else ",".join(f"{float(v):g}" for v in spec)
+    return [validate.speed_kmh("speeds", v) for v in validate.value_list("speeds", text)]
+
+
+def settings(cfg: dict) -> dict:
+    """The study's settings: the config over the defaults, checked (errors name
+    the config file and the key)."""
+    from .run import Case
+    from .uncertainty import check_perturb_key
+    s = {**_DEFAULTS, **{k: v for k, v in cfg.items()}}
+    src = cfg.get("_source", str(CONFIG))
+
+    def bad(key, value, allowed, what="not allowed"):
+        raise SapsInputError(what, source=src, key=key, value=value, allowed=allowed)
+
+    for key in ("controllers", "speeds", "monte_carlo"):
+        if key not in cfg:
+            bad(key, None, "see studies/robustness.toml", "key is missing")
+    ctrls = s["controllers"]
+    if not isinstance(ctrls, list) or not ctrls or ctrls[0] != "passive":
+        bad("controllers", ctrls, "a list of controller names, passive first")
+    try:
+        s["speeds"] = _speeds(s["speeds"])
+        for name, knobs in s["conditions"].items():
+            if not isinstance(knobs, dict) or set(knobs) - set(_KNOBS):
+                bad(f"conditions.{name}", knobs, "a table of payload and/or lag_time")
+            Case(controller="passive", **knobs).check()
+        mc = s["monte_carlo"]
+        for key, typ in (("vehicles", int), ("seed", int), ("spread", float), ("keys", list),
+                         ("speeds", (list, str))):
+            if not isinstance(mc.get(key), typ) or isinstance(mc.get(key), bool):
+                bad(f"monte_carlo.{key}", mc.get(key), f"a {typ}", "missing or of the wrong type")
+        if not (0 < mc["vehicles"] <= 10_000 and 0 < mc["spread"] < 1):
+            bad("monte_carlo", {"vehicles": mc["vehicles"], "spread": mc["spread"]},
+                "1..10000 vehicles, 0 < spread < 1")
+        for k in mc["keys"]:
+            check_perturb_key(f"monte_carlo.keys {k}", k)
+        if len(set(mc["keys"])) != len(mc["keys"]):
+            bad("monte_carlo.keys", mc["keys"], "each key once")
+        s["mc_speeds"] = _speeds(mc["speeds"])
+        spot = s["spot_checks"]
+        if spot:
+            s["spot_speed"] = _speeds([spot["speed"]])[0]
+            if not set(spot["controllers"]) <= set(ctrls):
+                bad("spot_checks.controllers", spot["controllers"], "controllers of the study")
+    except SapsInputError as exc:
+        if exc.source is None:
+            exc.source = src
+        raise
+    return s
+
+
+def mc_factors(s: dict) -> list[tuple]:
+    """The Monte Carlo vehicles: for vehicle i, ``((key, 1 + spread u), ...)`` with
+    u ~ U(-1, 1) from ``numpy.random.default_rng([seed, i])`` (vehicle i is
+    the same whatever the number of vehicles), rounded to 6 digits."""
+    mc = s["monte_carlo"]
+    out = []
+    for i in range(mc["vehicles"]):
+        u = np.random.default_rng([mc["seed"], i]).uniform(-1.0, 1.0, len(mc["keys"]))
+        out.append(tuple(sorted((k, round(1.0 + mc["spread"] * float(x), 6))
+                                for k, x in zip(mc["keys"], u))))
+    return out
+
+
+# ------------------------------------------------------------------ the cases
+def _base(s: dict) -> dict:
+    return {"model": s["plant"], "duration": float(s["duration"]), "seed": int(s["seed"]),
+            "dt": float(s["dt"])}
+
+
+def condition_cases(s: dict) -> dict:
+    """``{(condition, controller, speed): Case}``."""
+    from .run import Case
+    return {(name, c, v): Case(**_base(s), controller=c, speed_kmh=v, **knobs)
+            for name, knobs in s["conditions"].items() for v in s["speeds"]
+            for c in s["controllers"]}
+
+
+def monte_carlo_cases(s: dict) -> dict:
+    """``{(vehicle index, controller, speed): Case}``."""
+    from .run import Case
+    return {(i, c, v): Case(**_base(s), controller=c, speed_kmh=v, perturb=f)
+            for i, f in enumerate(mc_factors(s)) for v in s["mc_speeds"]
+            for c in s["controllers"]}
+
+
+def spot_cases(s: dict) -> dict:
+    """``{controller: Case}`` on the spot-check plant, nominal vehicle."""
+    from .run import Case
+    spot = s["spot_checks"]
+    if not spot:
+        return {}
+    return {c: Case(**{**_base(s), "model": spot.get("plant", "detailed")}, controller=c,
+                    speed_kmh=s["spot_speed"]) for c in spot["controllers"]}
+
+
+def study_cases(s: dict) -> list:
+    """Every case, the Monte Carlo grouped by vehicle (a worker then reuses
+    the linear plant of one vehicle and speed for every controller)."""
+    cases = [*condition_cases(s).values(), *monte_carlo_cases(s).values(),
+             *spot_cases(s).values()]
+    return list(dict.fromkeys(c.resolved() for c in cases))
+
+
+# ------------------------------------------------------------------ linear stability
+def linear_stability(s: dict, params, h: float | None = None) -> list[dict]:
+    """The linear closed-loop check of every ``hinf`` controller of the study on
+    every vehicle of the study (each condition, each Monte Carlo vehicle):
+    rows ``{controller, vehicle, T_r, spectral_radius, stable}``."""
+    from .controllers import resolve
+    from .linear_controller import _plant_zoh, spectral_radius
+    from .reduced import build_reduced
+    from .run import Case, design_controller
+    h = float(s["dt"]) if h is None else h
+    vehicles = [(f"condition {name}", Case(controller="passive", **knobs))
+                for name, knobs in s["conditions"].items()]
+    vehicles += [(f"Monte Carlo vehicle {i}", Case(controller="passive", perturb=f))
+                 for i, f in enumerate(mc_factors(s))]
+    rows = []
+    for c in s["controllers"][1:]:
+        spec = resolve(c)
+        if spec is None or spec.kind != "hinf":
+            continue
+        design = design_controller(Case(controller=c, dt=h).resolved().check(), params)
+        ctrl = design.discrete(h)
+        for label, case in vehicles:
+            p = case.plant_vehicle(params)
+            model = build_reduced(p, design.model.kind, semi_active=True)
+            T = p.semi_active_damper.time_constant
+            r = spectral_radius(model, ctrl, T, _plant_zoh(model, h))
+            rows.append({"controller": c, "vehicle": label, "T_r": T,
+                         "spectral_radius": r, "stable": bool(np.isfinite(r) and r < 1.0)})
+    return rows
+
+
+# ------------------------------------------------------------------ running
+def run_study(out, cfg: dict | None = None, *, vehicle=None, jobs=None, scheduler=None,
+              progress: bool = True) -> dict:
+    """Run (or resume) the study into ``out/store``, then the linear stability
+    checks into ``out/stability.json`` and the description, with the wall
+    time of this invocation added to the earlier ones, into
+    ``out/robustness.json``."""
+    from .io import atomic_write_json
+    from .params import load_vehicle
+    from .run import vehicle_digest
+    from .sweep import run_sweep
+    t0 = time.perf_counter()
+    out = Path(out)
+    cfg = cfg or load_config()
+    s = settings(cfg)
+    params = load_vehicle(vehicle)
+    cases = study_cases(s)
+    summary = run_sweep(cases, out / "store", vehicle=vehicle, jobs=jobs, scheduler=scheduler,
+                        progress=progress, description={"study": "robustness",
+                                                        "plant": s["plant"]})
+    stab = linear_stability(s, params)
+    atomic_write_json(out / "stability.json", {"rows": stab, "vehicle_digest":
+                                               vehicle_digest(params)})
+    meta_file = out / "robustness.json"
+    old = json.loads(meta_file.read_text()) if meta_file.exists() else {}
+    wall = time.perf_counter() - t0
+    runs = [*old.get("invocations", []),
+            {"wall_time_s": wall, "cases_run": summary.ok, "cases_failed": summary.failed,
+             "cases_skipped": summary.skipped, "jobs": jobs}]
+    meta = {"config": {k: v for k, v in cfg.items() if not k.startswith("_")},
+            "config_file": cfg.get("_source"), "vehicle": params.source,
+            "vehicle_digest": vehicle_digest(params), "n_cases": len(cases),
+            "invocations": runs, "wall_time_s": sum(r["wall_time_s"] for r in runs)}
+    atomic_write_json(meta_file, meta)
+    return {"sweep": summary, "n_cases": len(cases), "wall_time_s": wall, "meta": meta}
+
+
+# ------------------------------------------------------------------ reading back
+def _lookup(store, digest, case):
+    from .sweep import case_id
+    try:
+        state, rec = store.state(case_id(case, digest))
+    except Exception:      # noqa: BLE001 -- a missing or unreadable case is a gap
+        return None
+    return rec if state == "ok" else None
+
+
+def _nmvz(rec, pos):
+    return None if rec is None else rec["metrics"]["nmvz"][pos]
+
+
+def collect(store, digest, s: dict) -> dict:
+    """N_MVz of every stored case: ``cond[(name, ctrl, v)][pos]``,
+    ``mc[(i, ctrl, v)][pos]``, ``spot[ctrl]`` (record) and the missing count."""
+    res = {"cond": {}, "mc": {}, "spot": {}, "missing": 0}
+    for kind, cases in (("cond", condition_cases(s)), ("mc", monte_carlo_cases(s))):
+        for key, case in cases.items():
+            rec = _lookup(store, digest, case)
+            if rec is None:
+                res["missing"] += 1
+                continue
+            res[kind][key] = {p: _nmvz(rec, p) for p in POSITIONS}
+            res[kind][key]["peak"] = (rec.get("dampers") or {}).get("max_force_overall_n")
+    for c, case in spot_cases(s).items():
+        rec = _lookup(store, digest, case)
+        res["spot"][c] = rec
+        res["missing"] += rec is None
+    return res
+
+
+def mc_statistics(res: dict, s: dict, controller: str, speed: float, pos: str) -> dict | None:
+    """Over the Monte Carlo vehicles: N_MVz mean, P5, P95, worst, and the ratio
+    to the passive vehicle of the same vehicle (mean, P95, worst)."""
+    found, ratios = [], []
+    for i in range(s["monte_carlo"]["vehicles"]):
+        r, r0 = res["mc"].get((i, controller, speed)), res["mc"].get((i, "passive", speed))
+        if r is None:
+            continue
+        found.append((r[pos], i))
+        if r0 is not None:
+            ratios.append(r[pos] / r0[pos])
+    if not found:
+        return None
+    v = np.array([x for x, _ in found])
+    q = np.asarray(ratios) if ratios else np.array([np.nan])
+    return {"n": len(v), "mean": float(v.mean()), "p5": float(np.percentile(v, 5)),
+            "p95": float(np.percentile(v, 95)), "worst": float(v.max()),
+            "worst_vehicle": max(found)[1],
+            "ratio_mean": float(np.mean(q)), "ratio_p95": float(np.percentile(q, 95)),
+            "ratio_worst": float(np.max(q))}
+
+
+def worst_case(res: dict, s: dict, controller: str, pos: str) -> tuple | None:
+    """The largest N_MVz of a controller over every condition, speed and Monte
+    Carlo vehicle: ``(value, where)``."""
+    cands = [(r[pos], f"{k[0]}, {k[2]:g} km/h") for k, r in res["cond"].items()
+             if k[1] == controller]
+    cands += [(r[pos], f"Monte Carlo vehicle {k[0]}, {k[2]:g} km/h") for k, r in
+              res["mc"].items() if k[1] == controller]
+    return max(cands) if cands else None
+
+
+# ------------------------------------------------------------------ the report section
+def _pm(st, key="mean"):
+    return "–" if st is None else f"{st[key]:.3f}"
+
+
+def _band(st):
+    return "–" if st is None else f"{st['p5']:.3f}–{st['p95']:.3f}"
+
+
+def _pct(x):
+    return "–" if x is None or not math.isfinite(x) else f"{100 * (x - 1):+.0f} %"
+
+
+def robustness_section(rep, run_dir, params, cfg: dict | None = None):
+    """The "Beyond the paper: robustness" section from a study folder
+    (``out`` of :func:`run_study`): what was run, the Monte Carlo table, the
+    conditions, the worst cases, the linear stability of H-infinity, the
+    spot checks on the nonlinear plant, and one Fig. 15-style plot per
+    controller."""
+    from .plots import plot_robustness
+    from .run import vehicle_digest
+    from .store import ResultStore
+    run_dir = Path(run_dir)
+    meta = json.loads((run_dir / "robustness.json").read_text(encoding="utf-8"))
+    cfg = cfg or meta["config"]
+    s = settings(cfg)
+    digest = vehicle_digest(params)
+    if digest != meta["vehicle_digest"]:
+        raise SapsInputError("the study was run on another vehicle", source=str(run_dir),
+                             key="vehicle_digest", value=meta["vehicle_digest"],
+                             allowed=f"{digest} ({params.source})")
+    store = ResultStore(run_dir / "store", create=False)
+    res = collect(store, digest, s)
+    mc, ctrls = s["monte_carlo"], s["controllers"]
+    sa = params.semi_active_damper
+    rep.section(cfg.get("title", "Beyond the paper: robustness"))
+    rep.paragraph(
+        f"Plant: {s['plant']} (the detailed model linearised at its static equilibrium at "
+        f"each speed, docs/linear_plant.md) for every condition and Monte Carlo vehicle; "
+        f"spot checks on the nonlinear {s['spot_checks'].get('plant', 'detailed')} plant. "
+        f"Every controller designed on the nominal vehicle ({params.source}); only the plant "
+        f"gets the changed vehicle. {s['duration']:g} s per case after the lead-in, track seed "
+        f"{s['seed']} (the same track for every vehicle: the spread is the vehicles'). "
+        f"Wall time of the study: {meta['wall_time_s']:.0f} s over "
+        f"{len(meta['invocations'])} invocation(s), {meta['n_cases']} cases.")
+    rep.paragraph(
+        f"Conditions at {', '.join(f'{v:g}' for v in s['speeds'])} km/h: "
+        + "; ".join(f"{n} ({', '.join(f'{k} {v:g}' for k, v in kn.items()) or 'vehicle file'})"
+                    for n, kn in s["conditions"].items())
+        + f". Tare (payload 0) is the vehicle file itself, and so is T_r = "
+          f"{1e3 * sa.time_constant:g} ms (the file's T_r): both are the nominal row. "
+          f"Monte Carlo: {mc['vehicles']} vehicles at {', '.join(f'{v:g}' for v in s['mc_speeds'])} "
+          f"km/h, each of the {len(mc['keys'])} values {', '.join(mc['keys'])} times "
+          f"1 + {mc['spread']:g} u, u uniform in [-1, 1], seed {mc['seed']} "
+          f"(saps.robustness.mc_factors). Statistics: mean, 5-95 % band "
+          f"(numpy.percentile, linear) and the worst (largest) N_MVz over the vehicles; "
+          f"'vs passive' is the ratio to the passive run of the same vehicle.")
+    if res["missing"]:
+        rep.paragraph(f"PARTIAL: {res['missing']} case(s) of the study are not in the store "
+                      "(missing or failed); rerun the study command to complete it.")
+    for v in s["mc_speeds"]:
+        rows = []
+        for c in ctrls:
+            st = {p: mc_statistics(res, s, c, v, p) for p in POSITIONS}
+            rows.append([c] + [x for p in POSITIONS for x in (
+                _pm(st[p]), _band(st[p]), _pm(st[p], "worst"),
+                "–" if c == "passive" or st[p] is None else
+                f"{_pct(st[p]['ratio_mean'])} / {_pct(st[p]['ratio_worst'])}")]
+                + [str(st["centre"]["n"]) if st["centre"] else "0"])
+        rep.table(["controller", "front mean", "front 5-95 %", "front worst",
+                   "front vs passive mean / worst", "centre mean", "centre 5-95 %",
+                   "centre worst", "centre vs passive mean / worst", "vehicles"], rows,
+                  f"Monte Carlo of {mc['vehicles']} vehicles, N_MVz at {v:g} km/h ({s['plant']})")
+    # conditions at the Monte Carlo speeds
+    for v in s["mc_speeds"]:
+        if v not in s["speeds"]:
+            continue
+        rows = []
+        for c in ctrls:
+            row = [c]
+            for name in s["conditions"]:
+                r, r0 = res["cond"].get((name, c, v)), res["cond"].get((name, "passive", v))
+                row += ["–" if r is None else f"{r['front']:.3f} / {r['centre']:.3f}"
+                        + ("" if c == "passive" or r0 is None else
+                           f" ({_pct(r['front'] / r0['front'])} / {_pct(r['centre'] / r0['centre'])})")]
+            rows.append(row)
+        rep.table(["controller", *s["conditions"]], rows,
+                  f"N_MVz front / centre at {v:g} km/h by condition (change vs passive in the "
+                  "same condition)")
+    rows = []
+    for c in ctrls:
+        row = [c]
+        for p in POSITIONS:
+            w = worst_case(res, s, c, p)
+            row += ["–", "–"] if w is None else [f"{w[0]:.3f}", w[1]]
+        rows.append(row)
+    rep.table(["controller", "worst front", "where", "worst centre", "where"], rows,
+              "Worst case of each controller over every condition, speed and Monte Carlo vehicle",
+              left_columns=1)
+    _stability_part(rep, run_dir)
+    _spot_part(rep, res, s)
+    for c in ctrls:
+        rep.figure(plot_robustness(c, s, res, mc_statistics),
+                   f"Fig. 15-style: N_MVz of {c} over speed, by condition, with the Monte Carlo "
+                   f"mean and 5-95 % band ({s['plant']} plant)")
+
+
+def _stability_part(rep, run_dir):
+    f = Path(run_dir) / "stability.json"
+    if not f.exists():
+        rep.paragraph("No linear stability checks stored (stability.json missing).")
+        return
+    rows = json.loads(f.read_text(encoding="utf-8"))["rows"]
+    by = {}
+    for r in rows:
+        by.setdefault(r["controller"], []).append(r)
+    table = []
+    for c, rs in by.items():
+        worst = max(rs, key=lambda r: r["spectral_radius"])
+        n_bad = sum(not r["stable"] for r in rs)
+        table.append([c, len(rs), n_bad, f"{worst['spectral_radius']:.6f}",
+                      f"{worst['vehicle']}, T_r {1e3 * worst['T_r']:g} ms"])
+    rep.table(["controller", "vehicles checked", "unstable", "largest spectral radius", "where"],
+              table, "Linear closed-loop stability of the H-infinity controllers on the "
+                     "7-DOF-Coupling model of every study vehicle with its T_r (sampled loop, "
+                     "< 1 = stable)", left_columns=1)
+    bad = [r for r in rows if not r["stable"]]
+    rep.paragraph("Unstable linear loops: none." if not bad else
+                  f"Unstable linear loops: {len(bad)}: " + "; ".join(
+                      f"{r['controller']} on {r['vehicle']} (radius {r['spectral_radius']:.6f})"
+                      for r in bad[:20]) + ("; ..." if len(bad) > 20 else ""))
+
+
+def _spot_part(rep, res, s):
+    if not res["spot"]:
+        return
+    v = s["spot_speed"]
+    rows = []
+    for c, rec in res["spot"].items():
+        lin = res["cond"].get(("nominal", c, v))
+        rows.append([c] + [x for p in POSITIONS for x in (
+            "–" if rec is None else f"{rec['metrics']['nmvz'][p]:.3f}",
+            "–" if lin is None else f"{lin[p]:.3f}")])
+    rep.table(["controller", f"front, {s['spot_checks'].get('plant', 'detailed')}",
+               f"front, {s['plant']}", "centre, nonlinear", f"centre, {s['plant']}"], rows,
+              f"Spot checks: N_MVz of the nominal vehicle at {v:g} km/h on the nonlinear plant "
+              f"beside the {s['plant']} plant")
+
+
+def build_study_report(run_dir, out, vehicle=None):
+    """The study's own report (HTML and PDF beside it) from its folder."""
+    import warnings
+
+    import matplotlib
+    matplotlib.use("Agg")
+    from .params import load_vehicle
+    from .report import HtmlReport
+    params = load_vehicle(vehicle)
+    rep = HtmlReport("saps: robustness of the SAPS controllers (issue 14)",
+                     f"vehicle {params.source}")
+    robustness_section(rep, run_dir, params)
+    out = Path(out)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rep.write(out)
+        rep.write_pdf(out.with_suffix(".pdf"))
+    return out
