@@ -221,6 +221,9 @@ def cmd_run(args):
     summary = run_summary(result, evaluate_run(result), p)
     if design is not None:
         summary["design_model"] = case.design_model
+    if case.speed_profile is not None:          # comfort along the ramp, 5 s windows
+        from .schedule import ramp_windows
+        summary["ramp_windows"] = ramp_windows(result)
     validate.finite_result(summary, "the run's summary")
     if out is not None:
         _write_run(out, result, summary)
@@ -231,7 +234,9 @@ def cmd_run(args):
     ctrl = summary["controller"] + (f" (designed on {case.design_model}, {case.dampers})"
                                      if design is not None else "")
     print(f"saps run: {settings.model} model, {ctrl}, "
-          f"{summary['speed_kmh']:.1f} km/h, {settings.duration:g} s, track {settings.track}, "
+          + (f"speed profile {case.speed_profile} (km/h, km/h, s)" if case.speed_profile
+             else f"{summary['speed_kmh']:.1f} km/h")
+          + f", {settings.duration:g} s, track {settings.track}, "
           f"seed {settings.seed}")
     bands = list(summary["band_rms"]["front"])
     print(f"{'position':>8} {'N_MVz':>7} " + " ".join(f"{'RMS ' + b + ' Hz':>12}" for b in bands))
@@ -244,6 +249,13 @@ def cmd_run(args):
               f"{100 * d['share_at_d_min']:.0f}% / at d_max {100 * d['share_at_d_max']:.0f}% of the "
               f"time, RMS reference {np.mean(d['rms_reference_n']) / 1e3:.2f} kN, "
               f"applied {np.mean(d['rms_applied_n']) / 1e3:.2f} kN per wheelset")
+    if "ramp_windows" in summary:
+        w = summary["ramp_windows"]
+        print("comfort along the ramp, 6 a_w,rms per 5 s window (saps.schedule.ramp_windows):")
+        print(f"{'t [s]':>7} {'km/h':>7} " + " ".join(f"{pos:>7}" for pos in summary["nmvz"]))
+        for k, t in enumerate(w["t_start_s"]):
+            print(f"{t:7.0f} {w['speed_kmh'][k]:7.1f} "
+                  + " ".join(f"{w[pos][k]:7.3f}" for pos in summary["nmvz"]))
     print(f"(band RMS in m/s^2; wall time {summary['wall_time_s']:.2f} s)")
     if args.out:
         print(f"time histories and settings written to {args.out}")

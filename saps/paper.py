@@ -720,6 +720,10 @@ def build_report(run_dir: Path, out: Path, vehicle=None) -> BuiltReport:
     for name, cfg in meta["studies"].items():
         rep.section(cfg.get("title", name))
         SECTION_BUILDERS[cfg["kind"]](ctx, name, cfg)
+    robustness = run_dir / "robustness"        # saps study robustness --out DIR/robustness
+    if (robustness / "robustness.json").exists():
+        from .robustness import robustness_section
+        robustness_section(rep, robustness, params)
     _calibration_section(ctx)
     _assumptions_section(ctx)
     _summary_section(ctx, gaps)

@@ -531,7 +531,8 @@ class Case:
         for name, allowed in plant_options(self.model).items():
             if getattr(self, name) not in allowed:
                 raise SapsInputError(f"not available on the {self.model} plant", key=name,
-                                     value=getattr(self, name), allowed=", ".join(allowed))
+                                     value=getattr(self, name), allowed=", ".join(
+                                         "not given" if a is None else str(a) for a in allowed))
         self.run_settings().check()
         return self
 
@@ -625,7 +626,8 @@ _PLANTS: dict[str, tuple[Callable | str, dict]] = {
     "detailed": ("saps.detailed.sweep:simulate_case", {"estimator": ("kalman",)}),
     # the detailed model linearised at its static equilibrium (issue 15)
     "detailed-linear": ("saps.detailed.linear_plant:simulate_case",
-                        {"estimator": ("kalman",), "suspension": ("fast",)}),
+                        {"estimator": ("kalman",), "suspension": ("fast",),
+                         "speed_profile": (None,)}),     # linearised at one speed
 }
 
 

@@ -95,7 +95,7 @@ class Builder:
     """
 
     def __init__(self, params: VehicleParams, carbody, options, *, speed: float,
-                 semi_active: bool, track_profile=None):
+                 semi_active: bool, track_profile=None, varying_speed: bool = False):
         import exudyn as exu
         import exudyn.itemInterface as eii
         self.exu, self.eii = exu, eii
@@ -123,6 +123,7 @@ class Builder:
         self.virtual: dict[tuple, int] = {}              # patch -> virtual mesh node
         self.ffrf = None                                 # the car-body's FFRF interface
         self.current: Part | None = None
+        self.varying_speed = bool(varying_speed)
         self.static_holds: list = []                     # (part, name, node, coordinate)
         self.model.objects["ground"] = self.ground = mbs.AddObject(eii.ObjectGround())
         n_ground = mbs.AddNode(eii.NodePointGround())
@@ -456,6 +457,9 @@ def add_wheelsets(b: Builder) -> Part:
             if opt.wheelset_longitudinal == "creep":
                 mcp = b.body_marker(o, (0.0, sy * b_c, -b.R))      # contact point (slip velocity)
                 ocr = b.cartesian(f"creep_{wname}", mg, mcp, d=(c_creep, 0, 0))
+                if b.varying_speed:          # f11/V(t) - f11/V0, set by set_running_speed
+                    model.creep_corrections.append(b.cartesian(
+                        f"creep_speed_{wname}", mg, mcp, d=(0, 0, 0), kind=NONLINEAR))
             else:
                 ocr = None
             model.contacts.append((oh, ocr))
@@ -799,7 +803,8 @@ def _checked_inputs(params, carbody, speed, semi_active, track_profile, opt):
 
 
 def build_detailed(params: VehicleParams, carbody=None, *, speed: float, track_profile=None,
-                   semi_active: bool = False, options=None, **option_kwargs) -> DetailedModel:
+                   semi_active: bool = False, options=None, varying_speed: bool = False,
+                   **option_kwargs) -> DetailedModel:
     """Assemble the detailed vehicle model and solve its static equilibrium.
 
     Parameters
@@ -824,6 +829,12 @@ def build_detailed(params: VehicleParams, carbody=None, *, speed: float, track_p
         Modelling options; also accepted as keywords (``yaw_damper=...``).
         :data:`~saps.detailed.options.CROSS_CHECK_OPTIONS` gives the
         7-DOF-Coupling configuration.
+    varying_speed : bool
+        For a run with a speed profile: a second creep damper per wheel,
+        force-free at the build speed ``speed``, whose damping
+        :meth:`DetailedModel.set_running_speed` sets to ``f11/V - f11/speed``
+        (the creep dampers themselves are part of the fast path's linear
+        force, fixed at the build speed).  Outside such runs it does nothing.
 
     Returns
     -------
@@ -846,7 +857,7 @@ def build_detailed(params: VehicleParams, carbody=None, *, speed: float, track_p
     opt = make_options(options, **option_kwargs)
     V, carbody = _checked_inputs(params, carbody, speed, semi_active, track_profile, opt)
     b = Builder(params, carbody, opt, speed=V, semi_active=bool(semi_active),
-                track_profile=track_profile)
+                track_profile=track_profile, varying_speed=varying_speed)
     add_carbody(b)
     add_bogies(b)
     add_wheelsets(b)

@@ -75,9 +75,11 @@ class SampledSAPSHook:
     """
 
     def __init__(self, controller: SAPSController, h: float, sensor_noise: float = 0.0,
-                 seed: int = 1):
+                 seed: int = 1, speed_profile=None):
         from ..linear_controller import estimate_view
         self.c, self.h = controller, h
+        # a varying-speed run: a scheduled controller follows v(t) at each sample
+        self.speed_profile = speed_profile if hasattr(controller, "set_speed") else None
         self.estimate_names, self._estimate = estimate_view(controller)
         self.next_t = 0.0
         self.noise = sensor_noise
@@ -88,6 +90,8 @@ class SampledSAPSHook:
         if t + 1e-9 * self.h < self.next_t:
             return                                   # hold between sampling instants
         sd = model.mbs.systemData
+        if self.speed_profile is not None:
+            self.c.set_speed(float(self.speed_profile.speed(t)))
         q_t = np.asarray(sd.GetODE2Coordinates_t())
         ys = np.asarray(model.measurements(), float)
         if self.noise > 0:
@@ -123,6 +127,7 @@ def simulate_detailed_case(params: VehicleParams, settings: RunSettings, design=
     ``options`` the model's :class:`~saps.detailed.options.DetailedOptions` (or a
     dict, e.g. ``{"suspension": "connectors"}`` for the reference path).
     """
+    from .solve import run_track
     from .vehicle import build_detailed, detailed_track, simulate_detailed
     settings = settings.check()
     sensor_noise = validate.non_negative("sensor_noise", sensor_noise, "m/s^2")
@@ -131,17 +136,27 @@ def simulate_detailed_case(params: VehicleParams, settings: RunSettings, design=
     if not (settings.dt <= h * (1 + 1e-9)):
         raise SapsInputError("controller rate above the solver rate", key="rate",
                              value=1.0 / h, allowed=f"<= {1 / settings.dt:g} Hz (1/dt)")
-    model = build_detailed(params, carbody, speed=settings.speed, semi_active=design is not None,
-                           options=options)
-    profile = detailed_track(model, settings.track, settings.duration, seed=settings.seed,
-                             settle=settle)
+    # a speed profile (t = 0 after the lead-in, which runs at its first speed)
+    ramp = None if settings.speed_profile is None else settings.speed_profile.delayed(settle)
+    v0 = settings.speed if ramp is None else float(ramp.speed(0.0))
+    model = build_detailed(params, carbody, speed=v0, semi_active=design is not None,
+                           options=options, varying_speed=ramp is not None)
+    if ramp is None:
+        profile = detailed_track(model, settings.track, settings.duration, seed=settings.seed,
+                                 settle=settle)
+    else:
+        profile = run_track(settings.track, ramp, model.axle_positions, settings.duration,
+                            seed=settings.seed, settle=settle, track=params.track)
     hook = None
     if design is not None:
-        ctrl = step_controller(design, params, h, actuator=dampers, lag=lag, speed=settings.speed,
+        ctrl = step_controller(design, params, h, actuator=dampers, lag=lag, speed=v0,
                                **(controller_options or {}))
-        hook = SampledSAPSHook(ctrl, h, sensor_noise=sensor_noise, seed=settings.seed)
+        hook = SampledSAPSHook(ctrl, h, sensor_noise=sensor_noise, seed=settings.seed,
+                               speed_profile=ramp)
     res = simulate_detailed(model, settings.duration, dt=settings.dt, track_profile=profile,
-                            settle=settle, step_hook=hook, **solver)
+                            settle=settle, step_hook=hook, speed_profile=ramp, **solver)
+    if ramp is not None:
+        res.channels["speed"] = np.asarray(ramp.speed(res.t + settle), float)
     if hook is not None and len(hook.rec):
         rec, t_abs = hook.rec, res.t + settle
         uref = rec.held_on(t_abs, "u_ref")

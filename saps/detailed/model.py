@@ -92,6 +92,9 @@ class DetailedModel:
     elements: dict = field(default_factory=dict)
     parts: dict = field(default_factory=dict)
     build_time_s: float = 0.0
+    #: the creep corrections of a varying-speed model (``build_detailed(varying_speed=True)``)
+    creep_corrections: list = field(default_factory=list)
+    running_speed: float | None = None
     # internals
     _static_constraints: list = field(default_factory=list, repr=False)
     # The rail input sits in a holder that the contact user functions keep: a
@@ -119,6 +122,22 @@ class DetailedModel:
         self._rail_holder.current = rail
         if self._fast is not None:            # the contacts read the rail from Reals
             self._fast.set_rail(rail, 0.0)
+
+    def set_running_speed(self, speed: float) -> None:
+        """The longitudinal creep damping of every wheel at the running speed
+        ``speed`` [m/s], ``f11 / speed`` (linearised Kalker creep): the creep
+        damper keeps ``f11/V0`` of the build speed, the correction element
+        beside it gets ``f11/speed - f11/V0`` (from the next step on)."""
+        if not self.creep_corrections:
+            raise SapsInputError("the model has no creep corrections: build it with "
+                                 "varying_speed=True (and creep on the wheelsets)",
+                                 key="varying_speed", value=False, allowed="True")
+        from .options import check_speed
+        V = check_speed(speed)
+        dc = self.params.wheel_rail.longitudinal_creep_coefficient / V - self._hertz["c_creep"]
+        for o in self.creep_corrections:
+            self.mbs.SetObjectParameter(o, "damping", [dc, 0.0, 0.0])
+        self.running_speed = V
 
     # ---- coordinates
     @property

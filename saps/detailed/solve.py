@@ -29,9 +29,15 @@ def run_track(spec: str, speed: float, axle_positions, duration: float, seed: in
               settle: float = 0.5, dx: float = 0.05, track=None):
     """A track profile long enough for a run of ``settle + duration`` seconds at
     ``speed`` (``saps.track.build_profile`` of the spec; ``track``: the vehicle
-    file's ``[track]`` section, needed for the default spec ``vehicle``)."""
+    file's ``[track]`` section, needed for the default spec ``vehicle``).  With
+    a :class:`saps.speed_profile.SpeedProfile` (lead-in included) the length
+    is the distance it travels."""
     from .. import track as _track
-    length = _track.required_length(speed, settle + duration + 0.01, axle_positions)
+    from ..speed_profile import SpeedProfile
+    T = settle + duration + 0.01
+    if isinstance(speed, SpeedProfile):                  # as at the mean speed over [0, T]
+        speed = float(speed.position(T)) / T
+    length = _track.required_length(speed, T, axle_positions)
     return _track.build_profile(spec, length=length, dx=dx, seed=seed, track=track)
 
 
@@ -55,8 +61,14 @@ def simulate_detailed(model: DetailedModel, duration: float, dt: float = 1e-3, *
                       track_profile=None, settle: float = 0.5, step_hook: Callable | None = None,
                       spectral_radius: float = 0.8, newton_tolerance: float = NEWTON_TOLERANCE,
                       newton_relative_tolerance: float = NEWTON_RELATIVE_TOLERANCE,
-                      linear_solver: str | None = None):
+                      linear_solver: str | None = None, speed_profile=None):
     """Run the detailed model over a track from its static equilibrium.
+
+    With ``speed_profile`` (a :class:`saps.speed_profile.SpeedProfile` over
+    the run's time, lead-in included; the model built with
+    ``varying_speed=True``) the rail is read at ``s(t) = int v`` and the
+    creep damping follows ``f11/v(t)``, re-set whenever the speed has moved
+    by :data:`SPEED_RESOLUTION` (0.1 km/h: 0.05 % of the creep at 200 km/h).
 
     Implicit generalised-alpha with modified Newton.  The irregularity is
     faded in over the first ``settle`` seconds (half-cosine); that lead-in
@@ -117,7 +129,14 @@ def simulate_detailed(model: DetailedModel, duration: float, dt: float = 1e-3, *
     wall0 = _time.perf_counter()
     T = float(settle) + float(duration)
     n_steps = int(round(T / dt))
-    _lay_rail(model, profile, T, dt, float(settle))
+    if speed_profile is not None:
+        from ..speed_profile import SpeedProfile
+        if not isinstance(speed_profile, SpeedProfile) or not model.creep_corrections:
+            raise SapsInputError("a speed profile needs a SpeedProfile and a model built with "
+                                 "varying_speed=True", key="speed_profile",
+                                 value=type(speed_profile).__name__)
+        model.set_running_speed(float(speed_profile.speed(0.0)))
+    _lay_rail(model, profile, T, dt, float(settle), speed_profile)
     if model.semi_active:
         model.set_damper_forces(np.zeros(len(model.dampers)))
     if linear_solver is None:
@@ -126,7 +145,7 @@ def simulate_detailed(model: DetailedModel, duration: float, dt: float = 1e-3, *
                           newton_tolerance=newton_tolerance,
                           newton_relative_tolerance=newton_relative_tolerance,
                           linear_solver=linear_solver, sensors=model._fast is None)
-    ok, error, force_log = _solve(model, ss, step_hook)
+    ok, error, force_log = _solve(model, ss, step_hook, speed_profile)
     wall = _time.perf_counter() - wall0
     data, t_raw = _stored_sensors(model, ok, error, T, dt)
     loss = _contact_loss(model, data, t_raw)
@@ -169,16 +188,21 @@ def _checked_inputs(model, duration, dt, settle, spectral_radius, newton_toleran
     return profile
 
 
-def _lay_rail(model, profile, T, dt, settle):
+def _lay_rail(model, profile, T, dt, settle, speed_profile=None):
     """The rail input of the run on the time grid (faded in over ``settle``)."""
     if profile is not None:
-        model._rail = Rail.from_profile(profile, model.speed, model.axle_positions,
+        speed = model.speed if speed_profile is None else speed_profile
+        model._rail = Rail.from_profile(profile, speed, model.axle_positions,
                                         t_end=T + 2 * dt, h=dt, ramp=settle)
     else:
         model._rail = Rail(len(model.axle_positions))
 
 
-def _solve(model, ss, step_hook):
+#: the speed change [m/s] after which a varying-speed run re-sets the creep damping
+SPEED_RESOLUTION = 0.1 / 3.6
+
+
+def _solve(model, ss, step_hook, speed_profile=None):
     """Integrate with the pre-step hook installed (and removed afterwards).
 
     Returns ``(ok, error message or None, force log)``; the force log (a
@@ -197,12 +221,17 @@ def _solve(model, ss, step_hook):
     fast, rail = model._fast, model._rail
     if fast is not None:
         fast.start(rail)           # the rail Reals at t = 0 (stale values corrupt q_tt(0))
-    if step_hook is not None or model.semi_active or fast is not None:
+    if step_hook is not None or model.semi_active or fast is not None \
+            or speed_profile is not None:
         def pre_step(mbs_, t):
             # Exudyn passes the time at the END of the coming step; the state is
             # the one at its start: give the hook that time (the sampling instant)
             t0 = sd.GetTime(start_of_step)
             try:
+                if speed_profile is not None:        # creep f11/v over the coming step
+                    v = float(speed_profile.speed(0.5 * (t0 + t)))
+                    if abs(v - model.running_speed) >= SPEED_RESOLUTION:
+                        model.set_running_speed(v)
                 if fast is not None:
                     fast.pre_step(sd, rail, t0, t)
                 if step_hook is not None:
