@@ -134,20 +134,21 @@ def test_case_fields_carry_their_checks():
 
 def test_a_new_field_of_a_later_store_format_keeps_the_old_case_ids():
     """A field added later (since > 1) is left out of the case dict at its
-    default: results computed before it was added are found again."""
+    default: results computed before it was added are found again.  (A made-up
+    field: ``payload`` is a real one now.)"""
     from saps.run import _param
     from saps.sweep import case_id
     NewCase = dataclasses.make_dataclass(
-        "NewCase", [("payload", float, _param(0.0, validate.non_negative, since=2))],
+        "NewCase", [("ballast", float, _param(0.0, validate.non_negative, since=2))],
         bases=(Case,), frozen=True)
     old, new = Case(controller="Q2"), NewCase(controller="Q2")
     assert new.to_dict() == old.to_dict()
     assert case_id(new, "d") == case_id(old, "d")
-    heavy = NewCase(controller="Q2", payload=2000.0)
-    assert heavy.to_dict()["payload"] == 2000.0 and case_id(heavy, "d") != case_id(old, "d")
+    heavy = NewCase(controller="Q2", ballast=2000.0)
+    assert heavy.to_dict()["ballast"] == 2000.0 and case_id(heavy, "d") != case_id(old, "d")
     with pytest.raises(SapsInputError) as e:
-        NewCase(payload=-1.0).check()
-    assert e.value.key == "payload"
+        NewCase(ballast=-1.0).check()
+    assert e.value.key == "ballast"
 
 
 def test_a_plant_declares_the_options_it_supports(capsys):
