@@ -257,7 +257,7 @@ def plot_robustness(controller: str, s: dict, res: dict, mc_statistics):
             y = [res["cond"].get((name, controller, v), {}).get(pos, np.nan) for v in speeds]
             ax.plot(speeds, y, marker="o", ms=3, label=name)
         sts = [(v, mc_statistics(res, s, controller, v, pos)) for v in s["mc_speeds"]]
-        sts = [(v, st) for v, st in sts if st is not None]
+        sts = [(v, st) for v, st in sts if st is not None and st["n"]]
         if sts:
             v = np.array([a for a, _ in sts])
             m = np.array([st["mean"] for _, st in sts])

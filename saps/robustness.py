@@ -245,12 +245,18 @@ def run_study(out, cfg: dict | None = None, *, vehicle=None, jobs=None, schedule
 
 # ------------------------------------------------------------------ reading back
 def _lookup(store, digest, case):
+    """``(state, record)``: ``("ok", rec)``, ``("failed", rec)`` or ``(None, None)``."""
     from .sweep import case_id
     try:
         state, rec = store.state(case_id(case, digest))
     except Exception:      # noqa: BLE001 -- a missing or unreadable case is a gap
-        return None
-    return rec if state == "ok" else None
+        return None, None
+    return (state, rec) if state in ("ok", "failed") else (None, None)
+
+
+def _diverged(rec) -> bool:
+    err = (rec or {}).get("error") or {}
+    return err.get("type") == "SimulationError" and "diverged" in str(err.get("message"))
 
 
 def _nmvz(rec, pos):
@@ -259,20 +265,31 @@ def _nmvz(rec, pos):
 
 def collect(store, digest, s: dict) -> dict:
     """N_MVz of every stored case: ``cond[(name, ctrl, v)][pos]``,
-    ``mc[(i, ctrl, v)][pos]``, ``spot[ctrl]`` (record) and the missing count."""
-    res = {"cond": {}, "mc": {}, "spot": {}, "missing": 0}
+    ``mc[(i, ctrl, v)][pos]``, ``spot[ctrl]`` (record); the cases whose closed
+    loop diverged (:meth:`saps.run.Result.check_finite`) in
+    ``diverged[kind]`` (a set of keys), the other failed and the missing ones
+    counted in ``failed`` and ``missing``."""
+    res = {"cond": {}, "mc": {}, "spot": {}, "missing": 0, "failed": 0,
+           "diverged": {"cond": set(), "mc": set()}}
     for kind, cases in (("cond", condition_cases(s)), ("mc", monte_carlo_cases(s))):
         for key, case in cases.items():
-            rec = _lookup(store, digest, case)
+            state, rec = _lookup(store, digest, case)
+            if state == "failed":
+                if _diverged(rec):
+                    res["diverged"][kind].add(key)
+                else:
+                    res["failed"] += 1
+                continue
             if rec is None:
                 res["missing"] += 1
                 continue
             res[kind][key] = {p: _nmvz(rec, p) for p in POSITIONS}
             res[kind][key]["peak"] = (rec.get("dampers") or {}).get("max_force_overall_n")
     for c, case in spot_cases(s).items():
-        rec = _lookup(store, digest, case)
-        res["spot"][c] = rec
-        res["missing"] += rec is None
+        state, rec = _lookup(store, digest, case)
+        res["spot"][c] = rec if state == "ok" else None
+        res["missing"] += state is None
+        res["failed"] += state == "failed"
     return res
 
 
@@ -287,11 +304,14 @@ def mc_statistics(res: dict, s: dict, controller: str, speed: float, pos: str) -
         found.append((r[pos], i))
         if r0 is not None:
             ratios.append(r[pos] / r0[pos])
+    diverged = sum((i, controller, speed) in res["diverged"]["mc"]
+                   for i in range(s["monte_carlo"]["vehicles"]))
     if not found:
-        return None
+        return None if not diverged else {"n": 0, "diverged": diverged}
     v = np.array([x for x, _ in found])
     q = np.asarray(ratios) if ratios else np.array([np.nan])
-    return {"n": len(v), "mean": float(v.mean()), "p5": float(np.percentile(v, 5)),
+    return {"n": len(v), "diverged": diverged,
+            "mean": float(v.mean()), "p5": float(np.percentile(v, 5)),
             "p95": float(np.percentile(v, 95)), "worst": float(v.max()),
             "worst_vehicle": max(found)[1],
             "ratio_mean": float(np.mean(q)), "ratio_p95": float(np.percentile(q, 95)),
@@ -300,21 +320,33 @@ def mc_statistics(res: dict, s: dict, controller: str, speed: float, pos: str) -
 
 def worst_case(res: dict, s: dict, controller: str, pos: str) -> tuple | None:
     """The largest N_MVz of a controller over every condition, speed and Monte
-    Carlo vehicle: ``(value, where)``."""
-    cands = [(r[pos], f"{k[0]}, {k[2]:g} km/h") for k, r in res["cond"].items()
-             if k[1] == controller]
-    cands += [(r[pos], f"Monte Carlo vehicle {k[0]}, {k[2]:g} km/h") for k, r in
-              res["mc"].items() if k[1] == controller]
+    Carlo vehicle: ``(value, where)``; ``(inf, where)`` if a run diverged
+    (the first such case)."""
+    where = {"cond": lambda k: f"{k[0]}, {k[2]:g} km/h",
+             "mc": lambda k: f"Monte Carlo vehicle {k[0]}, {k[2]:g} km/h"}
+    for kind in ("cond", "mc"):
+        bad = sorted(k for k in res["diverged"][kind] if k[1] == controller)
+        if bad:
+            n = sum(k[1] == controller for kd in ("cond", "mc") for k in res["diverged"][kd])
+            return math.inf, f"diverged in {n} case(s), e.g. {where[kind](bad[0])}"
+    cands = [(r[pos], where[kind](k)) for kind in ("cond", "mc")
+             for k, r in res[kind].items() if k[1] == controller]
     return max(cands) if cands else None
 
 
 # ------------------------------------------------------------------ the report section
 def _pm(st, key="mean"):
-    return "–" if st is None else f"{st[key]:.3f}"
+    return "–" if st is None or not st["n"] else f"{st[key]:.3f}"
 
 
 def _band(st):
-    return "–" if st is None else f"{st['p5']:.3f}–{st['p95']:.3f}"
+    return "–" if st is None or not st["n"] else f"{st['p5']:.3f}–{st['p95']:.3f}"
+
+
+def _worst(st):
+    if st is None:
+        return "–"
+    return "diverged" if st["diverged"] else _pm(st, "worst")
 
 
 def _pct(x):
@@ -365,22 +397,33 @@ def robustness_section(rep, run_dir, params, cfg: dict | None = None):
           f"(saps.robustness.mc_factors). Statistics: mean, 5-95 % band "
           f"(numpy.percentile, linear) and the worst (largest) N_MVz over the vehicles; "
           f"'vs passive' is the ratio to the passive run of the same vehicle.")
-    if res["missing"]:
+    if res["missing"] or res["failed"]:
         rep.paragraph(f"PARTIAL: {res['missing']} case(s) of the study are not in the store "
-                      "(missing or failed); rerun the study command to complete it.")
+                      f"and {res['failed']} failed for another reason than a divergence; "
+                      "rerun the study command to complete it.")
+    n_div = {c: sum(k[1] == c for kd in ("cond", "mc") for k in res["diverged"][kd])
+             for c in ctrls}
+    if any(n_div.values()):
+        rep.paragraph(
+            "Diverged runs (the car-body floor acceleration passed 10 g: an unstable closed "
+            f"loop on the {s['plant']} plant; left out of every mean and band and counted "
+            "as the worst case): " + ", ".join(f"{c} {n}" for c, n in n_div.items() if n) + ".")
     for v in s["mc_speeds"]:
         rows = []
         for c in ctrls:
             st = {p: mc_statistics(res, s, c, v, p) for p in POSITIONS}
             rows.append([c] + [x for p in POSITIONS for x in (
-                _pm(st[p]), _band(st[p]), _pm(st[p], "worst"),
-                "–" if c == "passive" or st[p] is None else
+                _pm(st[p]), _band(st[p]), _worst(st[p]),
+                "–" if c == "passive" or st[p] is None or not st[p]["n"] else
                 f"{_pct(st[p]['ratio_mean'])} / {_pct(st[p]['ratio_worst'])}")]
-                + [str(st["centre"]["n"]) if st["centre"] else "0"])
+                + [str(st["centre"]["n"]) if st["centre"] else "0",
+                   str(st["centre"]["diverged"]) if st["centre"] else "0"])
         rep.table(["controller", "front mean", "front 5-95 %", "front worst",
                    "front vs passive mean / worst", "centre mean", "centre 5-95 %",
-                   "centre worst", "centre vs passive mean / worst", "vehicles"], rows,
-                  f"Monte Carlo of {mc['vehicles']} vehicles, N_MVz at {v:g} km/h ({s['plant']})")
+                   "centre worst", "centre vs passive mean / worst", "vehicles",
+                   "diverged"], rows,
+                  f"Monte Carlo of {mc['vehicles']} vehicles, N_MVz at {v:g} km/h ({s['plant']}); "
+                  "mean and band over the vehicles whose run did not diverge")
     # conditions at the Monte Carlo speeds
     for v in s["mc_speeds"]:
         if v not in s["speeds"]:
@@ -390,6 +433,9 @@ def robustness_section(rep, run_dir, params, cfg: dict | None = None):
             row = [c]
             for name in s["conditions"]:
                 r, r0 = res["cond"].get((name, c, v)), res["cond"].get((name, "passive", v))
+                if (name, c, v) in res["diverged"]["cond"]:
+                    row.append("diverged")
+                    continue
                 row += ["–" if r is None else f"{r['front']:.3f} / {r['centre']:.3f}"
                         + ("" if c == "passive" or r0 is None else
                            f" ({_pct(r['front'] / r0['front'])} / {_pct(r['centre'] / r0['centre'])})")]
@@ -402,7 +448,8 @@ def robustness_section(rep, run_dir, params, cfg: dict | None = None):
         row = [c]
         for p in POSITIONS:
             w = worst_case(res, s, c, p)
-            row += ["–", "–"] if w is None else [f"{w[0]:.3f}", w[1]]
+            row += ["–", "–"] if w is None else [
+                "diverged" if math.isinf(w[0]) else f"{w[0]:.3f}", w[1]]
         rows.append(row)
     rep.table(["controller", "worst front", "where", "worst centre", "where"], rows,
               "Worst case of each controller over every condition, speed and Monte Carlo vehicle",

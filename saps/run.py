@@ -147,13 +147,25 @@ class Result:
 
     def check_finite(self, what: str = "the run") -> "Result":
         """:class:`SimulationError` naming the first channel (and the time) that
-        is NaN or infinite."""
+        is NaN or infinite, or the first car-body floor acceleration beyond
+        :data:`saps.validate.FLOOR_ACCELERATION_MAX` (a diverged run: an
+        unstable loop on a linear plant grows for a long time before it
+        overflows)."""
         for name, x in self.channels.items():
             x = np.asarray(x)
             if x.dtype.kind in "fc" and not np.isfinite(x).all():
                 k = int(np.argmax(~np.isfinite(x.reshape(len(x), -1)).all(axis=1)))
                 t = float(self.t[k]) if k < len(self.t) else None
                 raise SimulationError(f"{what}: channel '{name}' became NaN or infinite", time=t)
+        for pos in POSITIONS:
+            a = np.asarray(self.channels.get(channel("floor", pos), ()), float)
+            big = np.abs(a) > validate.FLOOR_ACCELERATION_MAX
+            if big.any():
+                k = int(np.argmax(big))
+                raise SimulationError(
+                    f"{what} diverged: the car-body {pos} acceleration exceeds "
+                    f"{validate.FLOOR_ACCELERATION_MAX:g} m/s^2 (10 g; an unstable closed "
+                    "loop)", time=float(self.t[k]) if k < len(self.t) else None)
         return self
 
 

@@ -20,6 +20,8 @@ lead-in (settle)     0 .. 600 s
 track length         <= 500 km               400 km/h for one hour
 track grid points    <= 2e7                  ~160 MB per array
 cases of a sweep     <= 100 000              a study, not a search of a continuum
+floor acceleration   <= 100 m/s^2            10 g at the car-body floor: ride is
+                                             < ~3 m/s^2, a run beyond it diverged
 ===================  ======================  =======================================
 
 Results
@@ -60,6 +62,10 @@ SETTLE = (0.0, 600.0)                      # s
 TRACK_LENGTH_MAX = 5e5                     # m
 TRACK_POINTS_MAX = 20_000_000
 CASES_MAX = 100_000
+#: m/s^2: a car-body floor acceleration above this is a diverged run (an
+#: unstable closed loop on a linear plant grows without bound but stays finite
+#: for a long time), never a ride-comfort result
+FLOOR_ACCELERATION_MAX = 100.0
 
 
 # ------------------------------------------------------------------ numbers

@@ -147,3 +147,27 @@ def test_changed_vehicle_order_and_library_errors(p):
     assert q.carbody.mass == pytest.approx(1.1 * 36000.0 + 7040.0, rel=1e-12)
     with pytest.raises(SapsInputError, match="key 'perturb'.*no \\[payload\\] section|payload"):
         changed_vehicle(p.model_copy(update={"payload": None}), payload_share=0.5)
+
+
+def test_a_diverged_run_is_an_error_not_a_result():
+    """A floor acceleration beyond 10 g is a diverged run (an unstable loop on
+    a linear plant stays finite for a long time): SimulationError with the time."""
+    from saps.errors import SimulationError
+    from saps.run import Result, RunSettings
+    t = np.arange(0, 5, 1e-3)
+    a = np.where(t > 1.5, 200.0, 0.1)
+    r = Result(t=t, channels={"a_front": 0 * t, "a_centre": a, "a_rear": 0 * t},
+               settings=RunSettings())
+    with pytest.raises(SimulationError, match="centre acceleration exceeds 100 m/s.*t = 1.5010"):
+        r.check_finite()
+    Result(t=t, channels={"a_centre": np.minimum(a, 99.0)}, settings=RunSettings()).check_finite()
+
+
+def test_the_slow_damper_destabilises_q1_tuned_on_the_linear_plant(capsys):
+    """Q1-tuned (a linear loop unstable already at 10 ms, docs/control.md) with
+    T_r = 30 ms on the linearised detailed plant at 150 km/h: the semi-active
+    bound no longer holds it; exit 3 naming the divergence, no N_MVz."""
+    assert main(["run", "--model", "detailed-linear", "--controller", "Q1-tuned", "--speed", "150",
+                 "--lag-time", "0.03", "--duration", "10", "--json"]) == 3
+    out = capsys.readouterr()
+    assert "diverged" in out.err and "nmvz" not in out.out
