@@ -527,7 +527,7 @@ def cmd_paper(args):
 
 def cmd_study(args):
     import time
-    from .robustness import build_study_report, load_config, run_study
+    from .robustness import build_study_report, load_config, run_study, study_gaps
     t0 = time.perf_counter()
     cfg = load_config(args.config)
     if cfg.get("kind") != args.name:
@@ -542,11 +542,13 @@ def cmd_study(args):
     r = run_study(out, cfg, vehicle=args.vehicle, jobs=args.jobs, scheduler=args.scheduler,
                   progress=not args.no_progress)
     html = build_study_report(out, out / "report.html", vehicle=args.vehicle)
-    s = r["sweep"]
+    s, gaps = r["sweep"], study_gaps(out, vehicle=args.vehicle)
     print(f"saps study {args.name}: {r['n_cases']} cases ({s.skipped} already done, {s.ok} run, "
-          f"{s.failed} failed); report {html} (and .pdf); wall time "
+          f"{s.failed} failed, of which {gaps['diverged']} diverged runs in all: unstable "
+          f"closed loops, reported as such); report {html} (and .pdf); wall time "
           f"{time.perf_counter() - t0:.0f} s (all invocations: {r['meta']['wall_time_s']:.0f} s)")
-    return 130 if s.interrupted else (EXIT_SIMULATION if s.failed else 0)
+    return 130 if s.interrupted else (EXIT_SIMULATION if gaps["failed"] or gaps["missing"]
+                                      else 0)
 
 
 def _report_gaps(rep):

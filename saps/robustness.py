@@ -468,6 +468,9 @@ def _stability_part(rep, run_dir):
         rep.paragraph("No linear stability checks stored (stability.json missing).")
         return
     rows = json.loads(f.read_text(encoding="utf-8"))["rows"]
+    if not rows:
+        rep.paragraph("No H-infinity controller in the study: no linear stability checks.")
+        return
     by = {}
     for r in rows:
         by.setdefault(r["controller"], []).append(r)
@@ -502,6 +505,20 @@ def _spot_part(rep, res, s):
                f"front, {s['plant']}", "centre, nonlinear", f"centre, {s['plant']}"], rows,
               f"Spot checks: N_MVz of the nominal vehicle at {v:g} km/h on the nonlinear plant "
               f"beside the {s['plant']} plant")
+
+
+def study_gaps(run_dir, vehicle=None) -> dict:
+    """``{"missing", "failed", "diverged"}`` case counts of a study folder (a
+    diverged run is a result of the study, the others are gaps)."""
+    from .params import load_vehicle
+    from .run import vehicle_digest
+    from .store import ResultStore
+    params = load_vehicle(vehicle)
+    meta = json.loads((Path(run_dir) / "robustness.json").read_text(encoding="utf-8"))
+    res = collect(ResultStore(Path(run_dir) / "store", create=False), vehicle_digest(params),
+                  settings(meta["config"]))
+    return {"missing": res["missing"], "failed": res["failed"],
+            "diverged": sum(len(v) for v in res["diverged"].values())}
 
 
 def build_study_report(run_dir, out, vehicle=None):
