@@ -163,9 +163,10 @@ class Result:
             if big.any():
                 k = int(np.argmax(big))
                 raise SimulationError(
-                    f"{what} diverged: the car-body {pos} acceleration exceeds "
-                    f"{validate.FLOOR_ACCELERATION_MAX:g} m/s^2 (10 g; an unstable closed "
-                    "loop)", time=float(self.t[k]) if k < len(self.t) else None)
+                    f"{what}: the car-body {pos} acceleration exceeds "
+                    f"{validate.FLOOR_ACCELERATION_MAX:g} m/s^2 (10 g, far beyond any ride): "
+                    "the run diverged (an unstable closed loop) or its input is out of all "
+                    "proportion", time=float(self.t[k]) if k < len(self.t) else None)
         return self
 
 

@@ -105,7 +105,8 @@ def test_run_on_an_overflowing_track_is_exit_3(capsys, huge_track, extra):
     code, out, err = run(capsys, "run", "--speed", "100", "--duration", "6", "--track",
                          f"csv:{huge_track}", *extra)
     assert code == 3 and out == "", err
-    assert "failed" in err and ("NaN" in err or "nan" in err)
+    # a rail of 1e160 m: the floor acceleration passes 10 g long before anything overflows
+    assert "failed" in err and "acceleration exceeds 100 m/s^2" in err
 
 
 def test_sweep_records_an_overflow_as_failed_and_results_does_not_count_it(capsys, tmp_path,
@@ -118,7 +119,8 @@ def test_sweep_records_an_overflow_as_failed_and_results_does_not_count_it(capsy
     assert json.loads(out)["failed"] == 1
     rec = json.loads(next((store / "cases").glob("*.json")).read_text())
     assert rec["status"] == "failed" and rec["metrics"] is None
-    assert rec["error"]["type"] == "ComputationError" and "nmvz" in rec["error"]["message"]
+    assert rec["error"]["type"] == "SimulationError" and \
+        "acceleration exceeds 100 m/s^2" in rec["error"]["message"]
     code, out, err = run(capsys, "results", store, "--json")
     counts = json.loads(out)["counts"]
     assert code == 0 and counts["done"] == 0 and counts["failed"] == 1
