@@ -106,7 +106,7 @@ def settings(cfg: dict) -> dict:
             bad("monte_carlo", {"vehicles": mc["vehicles"], "spread": mc["spread"]},
                 "1..10000 vehicles, 0 < spread < 1")
         for k in mc["keys"]:
-            check_perturb_key(f"monte_carlo.keys {k}", k)
+            check_perturb_key("monte_carlo.keys", k)
         if len(set(mc["keys"])) != len(mc["keys"]):
             bad("monte_carlo.keys", mc["keys"], "each key once")
         s["mc_speeds"] = _speeds(mc["speeds"])
