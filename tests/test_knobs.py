@@ -163,11 +163,12 @@ def test_a_diverged_run_is_an_error_not_a_result():
     Result(t=t, channels={"a_centre": np.minimum(a, 99.0)}, settings=RunSettings()).check_finite()
 
 
-def test_the_slow_damper_destabilises_q1_tuned_on_the_linear_plant(capsys):
-    """Q1-tuned (a linear loop unstable already at 10 ms, docs/control.md) with
+def test_the_slow_damper_destabilises_a_q1_design_on_the_linear_plant(capsys):
+    """The Q1 weights cz 1e6, ctheta 2e5, q 2e6 (the Q1-tuned preset before the
+    issue-11 re-tune, whose linear loop diverged in the robustness study) with
     T_r = 30 ms on the linearised detailed plant at 150 km/h: the semi-active
     bound no longer holds it; exit 3 naming the divergence, no N_MVz."""
-    assert main(["run", "--model", "detailed-linear", "--controller", "Q1-tuned", "--speed", "150",
-                 "--lag-time", "0.03", "--duration", "10", "--json"]) == 3
+    assert main(["run", "--model", "detailed-linear", "--weights", "cz=1e6,ctheta=2e5,q=2e6",
+                 "--speed", "150", "--lag-time", "0.03", "--duration", "10", "--json"]) == 3
     out = capsys.readouterr()
     assert "diverged" in out.err and "nmvz" not in out.out
