@@ -644,8 +644,8 @@ def cmd_scan(args):
     amplitude = validate.positive("amplitude", args.amplitude, "m")
     note = ""
     if args.model == "detailed":
-        # one linearisation at --at-speed (the creep damping ~ 1/V is the only speed
-        # dependence of the linearised model; the modes move by < 0.5 % over 150-350 km/h)
+        # one linearisation at --at-speed (the creep damping f11/V is the only speed
+        # dependence of the linearised model)
         from .detailed.linear import harmonic_response
         from .detailed.vehicle import build_detailed
         at = validate.speed_kmh("at_speed", args.at_speed)

@@ -241,10 +241,8 @@ WHY = {
                  "in the detailed plant the first bending is spread over three coupled modes "
                  "(7.9, 10.9, 11.8 Hz, docs/detailed_modes.md), so q alone reaches part of it",
     "nmvz_paper_weights": "the paper's weights were tuned for its vehicle (Table A.1 is "
-                          "missing): here the rigid car-body weights swamp the bending weight "
-                          "and the reference forces far exceed what the semi-active dampers "
-                          "can give; the plant also differs from the design model "
-                          "(docs/status.md)",
+                          "missing); refined on this plant from the paper's Q2 (Q2-tuned) they "
+                          "reach the paper's reductions (docs/status.md)",
     "nmvz_front": "at the front the clipping to d_min..d_max and the 10 ms lag cap the "
                   "reduction (docs/status.md: semi-active vs active on the reduced plant)",
     "nmvz_tuned": "the controller sees a plant that differs from its design model (more FE "
@@ -252,8 +250,9 @@ WHY = {
                   "(docs/status.md)",
     "peak_force": "the damper speed carries wheelset vibration above 20 Hz, which the clipped "
                   "force follows (docs/status.md)",
-    "peak_speed": "the broadband track input grows with speed, so the passive N_MVz keeps "
-                  "rising past the 230 km/h slab resonance (docs/status.md)",
+    "peak_speed": "where the passive N_MVz peaks over speed depends on the slab line against "
+                  "the broadband track level, an assumed input (the vehicle file's [track], "
+                  "calibrated on the passive vehicle; docs/status.md)",
     "calibration": "the FE bending is split over three coupled modes by the converter absorber "
                    "and the bogies (docs/detailed_modes.md); one beam mode fitted to the FE "
                    "car-body's response covers the split with a larger damping ratio (our "
