@@ -47,9 +47,8 @@ class Claim:
 
 
 def _band(ctx, rec, pos, a, b) -> float:
-    f, S = ctx.psd(rec, pos)
-    sel = (f >= a) & (f < b)
-    return float(np.sqrt(np.trapezoid(S[sel], f[sel])))
+    from .paper import _band_rms_rows             # the report's band RMS of a stored PSD
+    return _band_rms_rows(ctx.psd(rec, pos), ((a, b),))[0]
 
 
 def _change(x, x0) -> float:

@@ -659,7 +659,9 @@ def cmd_scan(args):
              "front": float(a[0]), "centre": float(a[1]), "rear": float(a[2])}
             for v, a in zip(speeds, table)]
     validate.finite_result(rows, "the harmonic response")
-    maxima = {pos: _local_maxima(speeds, [r[pos] for r in rows]) for pos in ("front", "centre")}
+    from .identify import local_maxima
+    maxima = {pos: [float(speeds[i]) for i in local_maxima([r[pos] for r in rows])]
+              for pos in ("front", "centre")}
     if args.json:
         _emit_json({"model": args.model, "wavelength_m": wavelength,
                     "amplitude_m": amplitude, "response": rows, "local_maxima_kmh": maxima,
@@ -677,11 +679,6 @@ def cmd_scan(args):
         print(f"{pos} local maxima at " + (", ".join(f"{v:g}" for v in maxima[pos]) or "none")
               + " km/h")
     return 0
-
-
-def _local_maxima(x, y) -> list[float]:
-    """The x of the interior local maxima of y (a sample above both neighbours)."""
-    return [float(x[i]) for i in range(1, len(y) - 1) if y[i] > y[i - 1] and y[i] > y[i + 1]]
 
 
 def cmd_identify(args):

@@ -214,7 +214,7 @@ class SemiActiveDampers(WheelsetSharing):
         steps (:attr:`force` gives it as an array) and :attr:`demand` is
         that step's list of F_d.  A NaN or infinite value takes the array
         code (numpy's NaN rules)."""
-        if self.lag != "force":
+        if not self._force_lag:
             f = self.update(self.share_reference(wheelset_ref), v)
             return f, self.wheelset_forces(f)
         share, m_dmin, m_dmax, a, mf, pairs = self._scalar_law

@@ -585,6 +585,12 @@ class FitProblem:
         return J
 
 
+def local_maxima(y) -> list[int]:
+    """Indices of the interior local maxima of ``y``: a sample above its right
+    neighbour and not below its left one (the first sample of a plateau-top)."""
+    return [i for i in range(1, len(y) - 1) if y[i] >= y[i - 1] and y[i] > y[i + 1]]
+
+
 def resonance_speed(model, lin, target: ResonanceTarget, slab_length: float):
     """Speed [km/h] of the local maximum of the floor response nearest the
     target speed in its window, and whether it is a local maximum (else the
@@ -605,7 +611,7 @@ def resonance_speed(model, lin, target: ResonanceTarget, slab_length: float):
         return harmonic_response(model, np.atleast_1d(vk) / 3.6, wavelength=lam,
                                  amplitude=1e-3, lin=lin)[:, col]
     y = a(v)
-    peaks = [i for i in range(1, len(v) - 1) if y[i] >= y[i - 1] and y[i] > y[i + 1]]
+    peaks = local_maxima(y)
     if not peaks:
         return float(v[0] if y[0] > y[-1] else v[-1]), False
     i = min(peaks, key=lambda i: abs(v[i] - target.speed_kmh))

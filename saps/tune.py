@@ -215,8 +215,7 @@ class Tuner:
             current, best = self._descent(current, STRUCTURES["Q1"], "Q2 combine (car-body)")
         # the paper's own weights are a candidate too: the procedure can end in a local
         # optimum worse than them on the tuning plant; then refine from the paper's weights
-        names = STRUCTURES[self.settings.preset]
-        own = {k: v for k, v in PAPER_PRESETS[self.settings.preset].items() if k in names and v > 0}
+        own = dict(PAPER_PRESETS[self.settings.preset])      # Eqs. 19-20: the structure's weights
         if self.evaluate(own, "paper's weights").cost < best.cost - 1e-4:
             alt, alt_best = self._descent(own, STRUCTURES["Q1"], "from the paper's weights")
             if alt_best.cost < best.cost:
