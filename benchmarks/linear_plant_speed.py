@@ -17,9 +17,11 @@ each channel's largest value; 0 = bit-identical).
 
 ``--against REF`` exports REF's ``saps`` with ``git archive`` into a
 temporary folder and imports it as ``saps_ref`` (as
-``benchmarks/controller_step.py``).  Then the CPU time per step of the two
-parts of the closed loop: the step object alone, and the plant's loop with
-a step object that does no work.  Pin to one core and one BLAS thread:
+``benchmarks/controller_step.py``).  Then the CPU time per step of the
+closed loop as the run makes it (a step object that is a linear law,
+``saps.linear_controller.LinearLaw``, folded into the plant's state
+update), of the same loop stepping the step object every sample, and of
+the step object alone.  Pin to one core and one BLAS thread:
 
   OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 \\
       taskset -c 0 .venv/bin/python benchmarks/linear_plant_speed.py --against main
@@ -62,7 +64,7 @@ def runner(pkg, case_kw):
     once()                     # the design (memoised by the run path) and the disk caches
 
     if design is None:                 # passive: no step object, no loop
-        return once, lambda: np.nan, lambda: np.nan
+        return once, lambda: (np.nan, np.nan, np.nan)
     s = case.run_settings()
     lp = L.linear_plant(p, s.speed)
     W, _ = L.rail_inputs(lp, s.track, s.duration, s.dt, s.seed, track=p.track)
@@ -81,24 +83,23 @@ def runner(pkg, case_kw):
             step(ys[k], v[k])
         return (time.process_time() - c0) / N
 
-    def plant_alone():
+    # (a code without folded loops steps every object: both loops are the same)
+    Stepped = getattr(importlib.import_module(f"{pkg}.linear_controller"), "Stepped",
+                      lambda c: c)
+
+    def loop(wrap):
+        ctrl.reset()
         c0 = time.process_time()
-        L.closed_loop_outputs(dp, W, _NullController(len(ctrl.lqg.x)))
+        L.closed_loop_outputs(dp, W, wrap(ctrl))
         return (time.process_time() - c0) / N
 
-    return once, controller_alone, plant_alone
+    def parts():
+        """CPU per step: the loop as the run makes it (a step object that is
+        a linear law is folded into the plant's update), the loop stepping
+        the object every sample, and the step object alone."""
+        return loop(lambda c: c), loop(Stepped), controller_alone()
 
-
-class _NullController:
-    """The step-object interface doing no work: the plant's share of a step."""
-
-    def __init__(self, n_states):
-        self.f, self.uref = np.zeros(8), np.zeros(4)
-        self.dampers = type("D", (), {"demand": np.zeros(8)})()
-        self.lqg = type("L", (), {"x": np.zeros(n_states)})()
-
-    def step(self, ys, v):
-        return self.f
+    return once, parts
 
 
 def main():
@@ -123,11 +124,11 @@ def main():
         parts = {k: [] for k in codes}
         last = {}
         for _ in range(args.repeat):
-            for name, (once, ctrl_alone, plant_alone) in codes.items():      # alternating
+            for name, (once, step_parts) in codes.items():                  # alternating
                 res, cpu = once()
                 rows[name].append((res.meta["wall_time_s"], res.meta["setup_time_s"], cpu,
                                    res.meta["simulated_time_s"], res.meta["n_steps"]))
-                parts[name].append((ctrl_alone(), plant_alone()))
+                parts[name].append(step_parts())
                 last[name] = res
     print(f"\n{args.controller} at {args.speed:g} km/h, {args.duration:g} s + lead-in, "
           f"best of {args.repeat} (median in brackets):")
@@ -140,12 +141,13 @@ def main():
         print(f"{name:>14} | {wall.min():7.3f} ({np.median(wall):6.3f}) {setup.min():8.3f} "
               f"{cpu.min():6.3f} ({np.median(cpu):5.3f}) | {sim / wall.min():11.0f} "
               f"{1e6 * (wall.min() - setup.min()) / n:8.2f}")
-    print("\nCPU time per step, best of the repeats: the step object alone (its step(ys, v) "
-          "on recorded-size inputs), the plant loop with a step object that does nothing:")
+    print("\nCPU time per step of the closed loop, best of the repeats: as the run makes it "
+          "(a linear law folded into the plant update), stepping the step object every "
+          "sample, and the step object alone (its step(ys, v) on recorded-size inputs):")
     for name, r in parts.items():
         a = np.array(r)
-        print(f"{name:>14} | controller step {1e6 * a[:, 0].min():6.2f} us | "
-              f"plant loop {1e6 * a[:, 1].min():6.2f} us")
+        print(f"{name:>14} | as run {1e6 * a[:, 0].min():6.2f} us | stepped "
+              f"{1e6 * a[:, 1].min():6.2f} us | step object {1e6 * a[:, 2].min():6.2f} us")
     if args.against:
         a, b = last["working copy"], last[args.against]
         common = sorted(set(a.channels) & set(b.channels))

@@ -385,6 +385,23 @@ class SAPSController:
         """Detections and fallback switches (time in s of controller time)."""
         return [] if self.supervisor is None else self.supervisor.events
 
+    def linear_law(self):
+        """This step object as a :class:`saps.linear_controller.LinearLaw`
+        (the LQG as :meth:`saps.control.DiscreteLQG.as_linear` steps it, on
+        the ideal dampers), or ``None`` with faults, the MR or active damper,
+        the coefficient lag, or a state other than the reset one."""
+        from .linear_controller import LinearLaw, _fresh_dampers
+        if (self.supervisor is not None or not self._plain or not _fresh_dampers(self.dampers)
+                or np.any(self.lqg.x) or np.any(self.u)):
+            return None
+        c = self.lqg.as_linear()
+        return LinearLaw(Ac=c.Ac, Bc=c.Bc, Cc=c.Cc, Dc=c.Dc, E=c.estimate_matrix,
+                         dampers=self.dampers, finish=self._finish)
+
+    def _finish(self, xc, u, uref, f, held, demand):
+        self.lqg.x, self.u, self.uref, self.force = xc, u, uref, f
+        self.dampers.force, self.dampers.demand = held, demand
+
     def step(self, ys, v, x_true=None, stroke=None):
         """One control sample; ``x_true`` replaces the estimate (diagnostic);
         ``stroke``: damper elongations from the static position (MR dampers

@@ -236,6 +236,71 @@ def lag_margin(model, ctrl: DiscreteController, t_max: float = 0.05,
     return float(t_max)
 
 
+@dataclass(frozen=True)
+class LinearLaw:
+    r"""A step object's whole law when it is linear up to Eq. 2, as data.
+
+    For a linear controller (``uref = Cc xc + Dc w``, ``xc+ = Ac xc + Bc w``,
+    ``w = [ys; u_prev]``) on the ideal semi-active dampers with the force
+    lag of Eq. 3 (``F_a+ = a F_a + (1 - a) F_d``, the force held over the
+    step ``f = F_d + (F_a - F_d) m``), the only operation that is not a
+    matrix product is Eq. 2's clip of ``F_d``.  A plant that can fold the
+    rest into its own state update (the linearised detailed plant,
+    :func:`saps.detailed.linear_plant.closed_loop_outputs`) asks the step
+    object for this with :func:`linear_law`, steps the law itself, and hands
+    the end state back with ``finish``.
+
+    Attributes
+    ----------
+    Ac, Bc, Cc, Dc : ndarray
+        The controller as it is stepped (see the module docstring).
+    E : ndarray or None
+        What the state estimates after a step, ``E @ xc[k+1]``.
+    dampers : saps.damper.SemiActiveDampers
+        Eq. 2 bounds, Eq. 3 factors (``alpha``, ``mean_factor``), sharing.
+    finish : callable
+        ``finish(xc, u, uref, f, held, demand)``: the step object's state
+        after the last step, as if it had made every step itself.
+    """
+
+    Ac: np.ndarray
+    Bc: np.ndarray
+    Cc: np.ndarray
+    Dc: np.ndarray
+    E: np.ndarray | None
+    dampers: object
+    finish: object
+
+
+def linear_law(step_obj) -> LinearLaw | None:
+    """The :class:`LinearLaw` of a step object, or ``None`` when its step is
+    not that law (MR dampers, faults, an active actuator, the coefficient
+    lag, a state that is not the reset state) or it does not say."""
+    get = getattr(step_obj, "linear_law", None)
+    return None if get is None else get()
+
+
+class Stepped:
+    """A step object as it is, without its :class:`LinearLaw`: a plant that
+    would fold the law into its update steps the object every sample (the
+    reference of the folded loop, for checks and benchmarks)."""
+
+    def __init__(self, step_obj):
+        self.__dict__["_obj"] = step_obj
+
+    def __getattr__(self, name):
+        if name == "linear_law":
+            raise AttributeError(name)
+        return getattr(self._obj, name)
+
+
+def _fresh_dampers(d) -> bool:
+    """Ideal semi-active dampers with the force lag, at their reset state."""
+    from .damper import SemiActiveDampers
+    return (type(d) is SemiActiveDampers and d._force_lag
+            and not np.any(d.force) and not np.any(d.demand))
+
+
 class LinearSAPSController:
     """A :class:`DiscreteController` plus the semi-active dampers: a step object
     with the interface of :class:`saps.damper.SAPSController`.
@@ -303,6 +368,22 @@ class LinearSAPSController:
             return np.zeros(0)
         return self._E @ self.xc
 
+    def linear_law(self) -> LinearLaw | None:
+        """This step object as a :class:`LinearLaw` (``None``: the active
+        actuator, the coefficient lag, or a state other than the reset one).
+        The matrices are those stepped now (a scheduled controller's at its
+        current speed)."""
+        if self.active or not _fresh_dampers(self.dampers) or np.any(self.xc) or np.any(self.u):
+            return None
+        nc, F = self._nc, self._F
+        return LinearLaw(Ac=F[N_INPUTS:, :nc], Bc=F[N_INPUTS:, nc:], Cc=F[:N_INPUTS, :nc],
+                         Dc=F[:N_INPUTS, nc:], E=self._E, dampers=self.dampers,
+                         finish=self._finish)
+
+    def _finish(self, xc, u, uref, f, held, demand):
+        self.xc, self.u, self.uref, self.force = xc, u, uref, f
+        self.dampers.force, self.dampers.demand = held, demand
+
     def step(self, ys, v, x_true=None):
         """One control sample; ``x_true`` replaces the estimate by the true
         plant state (diagnostic, only for controllers with a state feedback K)."""
@@ -349,8 +430,9 @@ def estimate_view(step_obj):
     :class:`LinearSAPSController` (its named estimate), for
     :class:`saps.damper.SAPSController` (the 14 Kalman states) and for any
     object with an ``lqg.x`` (states numbered when it has no design model)."""
-    if isinstance(step_obj, LinearSAPSController):
-        return step_obj.estimate_names, step_obj.estimate
+    names = getattr(step_obj, "estimate_names", None)        # a LinearSAPSController
+    if names is not None:
+        return names, step_obj.estimate
     lqg = step_obj.lqg
     model = getattr(getattr(lqg, "design", None), "model", None)
     names = tuple(model.states) if model is not None else tuple(

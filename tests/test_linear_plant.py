@@ -189,6 +189,68 @@ def test_closed_loop_loop_is_the_sampled_feedback_system(plant, block, monkeypat
     np.testing.assert_allclose(F, -c * v, rtol=0, atol=1e-7 * np.abs(F).max())
 
 
+def _step_object(p, name, **options):
+    from saps.controllers import step_controller
+    from saps.run import Case, design_controller
+    case = Case(model="detailed-linear", speed_kmh=SPEED * 3.6, controller=name).resolved()
+    return lambda: step_controller(design_controller(case, p), p, H, speed=SPEED, **options)
+
+
+@pytest.mark.parametrize("name, noisy", [("Q2", False), ("Q2", True),
+                                         ("skyhook-tuned-coupling", False)])
+@pytest.mark.parametrize("block", [8192, 777])
+def test_a_linear_law_folded_into_the_plant_is_the_stepped_loop(p, plant, name, noisy, block,
+                                                                monkeypatch):
+    """A step object that is a linear law (the LQG's SAPSController, a
+    LinearSAPSController) runs folded into the plant's update; stepping the
+    same object every sample (its own Eq. 2, Eq. 3 and controller code) is
+    the second derivation.  Rounding only: a force one sample late, a wrong
+    Eq. 2 bound or lag factor, a missing noise or rail term is O(1e-3..1)."""
+    from saps.detailed import linear_plant as L
+    monkeypatch.setattr(L, "BLOCK", block)
+    W, _ = L.rail_inputs(plant, "chinese-ballastless+slab", 3.0, H, seed=1)
+    dp = L._discrete(plant, H, passive=False)
+    noise = None
+    if noisy:
+        noise = 0.05 * np.random.default_rng(5).standard_normal((len(W), 7))
+    make = _step_object(p, name)
+    fused, stepped = make(), make()
+    assert fused.linear_law() is not None
+    a = L.closed_loop_outputs(dp, W, fused, noise)
+    from saps.linear_controller import Stepped
+    b = L.closed_loop_outputs(dp, W, Stepped(stepped), noise)
+    for what, x, y in zip(("out", "F", "uref", "demand", "estimate"), a, b):
+        assert x.shape == y.shape, what
+        scale = np.maximum(np.abs(y).max(axis=0), 1e-300)
+        assert np.max(np.abs(x - y) / scale) < 1e-7, what
+    # the step object ends where stepping it would have left it
+    for attr in ("u", "uref", "force"):
+        np.testing.assert_allclose(getattr(fused, attr), getattr(stepped, attr), rtol=1e-7,
+                                   atol=1e-9 * np.abs(getattr(stepped, attr)).max())
+    np.testing.assert_allclose(fused.dampers.force, stepped.dampers.force, rtol=1e-7,
+                               atol=1e-9 * np.abs(stepped.dampers.force).max())
+
+
+@pytest.mark.parametrize("options", [dict(actuator="mr"), dict(lag="coefficient"),
+                                     dict(actuator="active"),
+                                     dict(faults=["damper1=soft"]),
+                                     dict(faults=["sensor_bogie1_front=lost"])])
+def test_what_is_not_a_linear_law_is_stepped(p, options):
+    """The MR damper, the coefficient lag, the active actuator and faults
+    have their own step code: no linear law, the plant steps them."""
+    assert _step_object(p, "Q2", **options)().linear_law() is None
+
+
+def test_a_used_step_object_is_not_folded(p):
+    """The folded loop starts from the reset state; a step object that has
+    stepped is run as it is."""
+    c = _step_object(p, "Q2")()
+    c.step(np.full(7, 0.1), np.full(8, 0.01))
+    assert c.linear_law() is None
+    c.reset()
+    assert c.linear_law() is not None
+
+
 # ------------------------------------------------------------- against the nonlinear plant
 def _waveform_errors(lin, nl, channels):
     out = {}

@@ -650,6 +650,12 @@ def passive_outputs(dplant: DiscretePlant, W: np.ndarray, rows=None) -> np.ndarr
 def closed_loop_outputs(dplant: DiscretePlant, W: np.ndarray, controller, noise=None):
     r"""Run the semi-active plant with ``controller.step(ys, v)`` at every step.
 
+    A step object that is a linear law (:func:`saps.linear_controller.linear_law`:
+    a linear controller on the ideal dampers with the force lag, from its
+    reset state) is not called: :func:`_fused_closed_loop` folds it into the
+    plant's update, the same numbers at half the cost per step.  What
+    follows is the loop for every other step object.
+
     At ``t_k`` the 7 accelerometers ``ys`` (feeling the force ``f[k-1]``
     held since ``t_{k-1}``) and the 8 damper speeds ``v`` go to the
     controller; its forces ``f[k]`` are held until ``t_{k+1}``.  One
@@ -689,6 +695,10 @@ def closed_loop_outputs(dplant: DiscretePlant, W: np.ndarray, controller, noise=
         Per sample ``k = 0..N-1``: the forces returned, and the controller's
         ``uref``, ``dampers.demand`` and ``lqg.x`` after the step.
     """
+    from ..linear_controller import linear_law
+    law = linear_law(controller)
+    if law is not None:
+        return _fused_closed_loop(dplant, W, law, noise)
     plant = dplant.plant
     n, N = plant.n_states, W.shape[0] - 1
     so, sv = plant.rows("sensor"), plant.rows("damper_velocity")
@@ -760,6 +770,156 @@ def closed_loop_outputs(dplant: DiscretePlant, W: np.ndarray, controller, noise=
                                   time=k * dplant.h)
     out[N] = H[0, i_x:i_o] @ Ct + f_prev @ Dut + W[N] @ Dwt
     return out, F, Uref, Dem, Xh
+
+
+try:                                   # Eq. 2's clip as one ufunc call (np.clip wraps it in Python)
+    from numpy._core.umath import clip as _clip_ufunc
+except ImportError:                    # numpy < 2
+    from numpy.core.umath import clip as _clip_ufunc
+
+
+def _fused_closed_loop(dplant: DiscretePlant, W: np.ndarray, law, noise=None):
+    r""":func:`closed_loop_outputs` for a step object that is a
+    :class:`saps.linear_controller.LinearLaw`: the plant, the controller and
+    the Eq. 3 lag as one linear state update, Eq. 2's clip the only
+    operation outside it.  The same numbers as stepping the object, to the
+    rounding of the order of the sums (``tests/test_linear_plant.py``).
+
+    Eq. 2 with the signed bounds ``p = -d_min v``, ``q = -d_max v`` is a clip
+    about their mid-point ``c v`` (``c = -(d_min + d_max)/2``) by the
+    half-width ``r |v|`` (``r = (d_max - d_min)/2``)::
+
+        F_d = clip(F_ref, min(p, q), max(p, q)) = c v + y,
+        y   = clip(g, -|b|, |b|),   g = F_ref - c v,   b = r v
+
+    and ``g``, ``b`` are linear in the loop state.  The state
+    ``s_k = [x_k, xc_k, F_a,k, h_k]`` (plant, controller, lag state of
+    Eq. 3, and the force held over the last step: ``h = f_{k-1}``, or its
+    wheelset sums ``S f_{k-1}`` when the accelerometers feel only those)
+    and ``y_k`` give the next state and the next ``[g; b]`` in one
+    product::
+
+        [s_{k+1}; g_{k+1}; b_{k+1}] = G [y_k; s_k] + e_k
+
+    from, with ``w_k = [ys_k; S f_{k-1}]`` the controller input and
+    ``ys_k, v_k`` the plant's output rows,
+
+        f_k      = (1 - m) F_d,k + m F_a,k                     (Eq. 3, held mean)
+        x_{k+1}  = Phi x_k + G_u f_k + G_w0 w_k + G_w1 w_{k+1}
+        xc_{k+1} = A_c xc_k + B_c w_k,   u_ref,k = C_c xc_k + D_c w_k
+        F_a,k+1  = a F_a,k + (1 - a) F_d,k,   F_ref,k = share(u_ref,k)
+
+    (``e_k``: the rail and sensor-noise terms, one matrix product per
+    block).  Per step: three array calls for the clip (``|b|``, ``-|b|``,
+    the clip) and one product, against the step object's dozen.  The
+    records (``u_ref``, ``F_d``, ``f``, the estimate ``E xc_{k+1}``) are
+    computed from the state history afterwards.
+    """
+    plant = dplant.plant
+    d = law.dampers
+    n, N = plant.n_states, W.shape[0] - 1
+    nc, nf = law.Ac.shape[0], d.n
+    nu = law.Cc.shape[0]
+    nw = W.shape[1]
+    so, sv = plant.rows("sensor"), plant.rows("damper_velocity")
+    Cs, Dsu, Dsw = plant.C[so], plant.Du[so], plant.Dw[so]
+    Cv, Dvw = plant.C[sv], plant.Dw[sv]
+    if np.any(plant.Du[sv]):
+        raise SimulationError("internal: damper speeds with a direct feedthrough")
+    n_s = Cs.shape[0]
+    S = np.zeros((nu, nf))                            # wheelset sums of the damper forces
+    S[d._wheelset_of, np.arange(nf)] = 1.0
+    Sh = S.T / d.per_wheelset                         # each damper's share of its wheelset
+    # the held force in the state: its wheelset sums when the sensors feel only them
+    Dsu_w = Dsu @ S.T / d.per_wheelset
+    if np.allclose(Dsu_w @ S, Dsu, rtol=0.0, atol=1e-12 * max(np.abs(Dsu).max(), 1e-300)):
+        P, Dsh, Sum = S, Dsu_w, np.eye(nu)            # h = S f, ys feels Dsu_w h, u_prev = h
+    else:
+        P, Dsh, Sum = np.eye(nf), Dsu, S              # h = f
+    nh = P.shape[0]
+    a, m = d.alpha, d.mean_factor
+    c = 0.5 * (d._m_dmin + d._m_dmax)                 # -(d_min + d_max)/2 per damper
+    r = 0.5 * (d._m_dmin - d._m_dmax)                 # (d_max - d_min)/2 >= 0
+    Acy, Acu = law.Bc[:, :n_s], law.Bc[:, n_s:]
+    Dcy, Dcu = law.Dc[:, :n_s], law.Dc[:, n_s:]
+    ix, ic, ia, ih = 0, n, n + nc, n + nc + nf        # s = [x, xc, Fa, h]
+    ns, nq = ih + nh, 2 * nf                          # q = [g, b]
+    # s -> ys, v, u_ref (the rail and noise terms below)
+    Ys = np.zeros((n_s, ns)); Ys[:, ix:ic] = Cs; Ys[:, ih:] = Dsh
+    V = np.zeros((nf, ns)); V[:, ix:ic] = Cv
+    U = Dcy @ Ys; U[:, ic:ia] += law.Cc; U[:, ih:] += Dcu @ Sum
+    Q = np.vstack([Sh @ U - c[:, None] * V, r[:, None] * V])            # s -> [g, b]
+    # s_{k+1} = T s_k + Td F_d,k, F_d = y + c v
+    T = np.zeros((ns, ns)); Td = np.zeros((ns, nf))
+    T[ix:ic, ix:ic] = dplant.Phi
+    T[ix:ic, ia:ih] = m * dplant.Gu;        Td[ix:ic] = (1 - m) * dplant.Gu
+    T[ic:ia] = Acy @ Ys; T[ic:ia, ic:ia] += law.Ac; T[ic:ia, ih:] += Acu @ Sum
+    T[ia:ih, ia:ih] = a * np.eye(nf);       Td[ia:ih] = (1 - a) * np.eye(nf)
+    T[ih:, ia:ih] = m * P;                  Td[ih:] = (1 - m) * P
+    Tc = T + Td @ (c[:, None] * V)                     # with F_d = y + c V s (+ c Dvw w)
+    G = np.ascontiguousarray(np.block([[Td, Tc], [Q @ Td, Q @ Tc]]))
+    # the rail terms: w_k -> s_{k+1} (Es0), w_{k+1} -> s_{k+1} (Es1), w_k -> q_k (Qw)
+    Qy = np.vstack([Sh @ Dcy, np.zeros((nf, n_s))])                      # ys -> q
+    Qw = Qy @ Dsw + np.vstack([-c[:, None] * Dvw, r[:, None] * Dvw])
+    Es0 = np.zeros((nw, ns)); Es1 = np.zeros((nw, ns))
+    Es0[:, ix:ic] = dplant.Gw0.T; Es1[:, ix:ic] = dplant.Gw1.T
+    Es0[:, ic:ia] = (Acy @ Dsw).T
+    Es0 += (Td @ (c[:, None] * Dvw)).T
+    Gext = np.hstack([np.vstack([Es0, Es1]), np.vstack([Es0 @ Q.T, Es1 @ Q.T + Qw.T])])
+    En = np.zeros((n_s, ns)); En[:, ic:ia] = Acy.T                # noise_k -> s_{k+1}
+    Gn0 = np.hstack([En, En @ Q.T])
+    Gn1 = np.hstack([np.zeros((n_s, ns)), Qy.T])               # noise_{k+1} -> q_{k+1}
+    block = min(STEP_BLOCK, BLOCK, N)
+    H = np.zeros((block + 1, nf + ns + nq))            # row k: [y_k, s_k, g_k, b_k]
+    Wext = np.empty((block, ns + nq))
+    i_s, i_g, i_b = nf, nf + ns, nf + ns + nf
+    H[0, i_g:] = W[0] @ Qw.T                            # q_0: s_0 = 0
+    if noise is not None:
+        H[0, i_g:] += noise[0] @ Qy.T
+    lo, hi = np.empty(nf), np.empty(nf)
+    rows = [(H[k, i_g:i_b], H[k, i_b:], H[k, :nf], H[k, :i_g], H[k + 1, i_s:], Wext[k])
+            for k in range(block)]
+    absolute, negative, clip, dot = np.absolute, np.negative, _clip_ufunc, np.dot
+    hist = np.empty((N + 1, ns))                       # s_k for k = 0..N
+    Y = np.empty((N, nf))
+    for c0 in range(0, N, block):
+        mb = min(N, c0 + block) - c0
+        wext = Wext[:mb]
+        dot(_step_pairs(W, c0, c0 + mb), Gext, out=wext)
+        if noise is not None:
+            wext += noise[c0:c0 + mb] @ Gn0 + noise[c0 + 1:c0 + mb + 1] @ Gn1
+        for k in range(mb):
+            g, b, y, row, nxt, e = rows[k]
+            absolute(b, out=hi)                         # Eq. 2: y in [-r|v|, r|v|]
+            negative(hi, out=lo)
+            clip(g, lo, hi, out=y)
+            dot(G, row, out=nxt)
+            nxt += e
+        hist[c0:c0 + mb] = H[:mb, i_s:i_g]
+        Y[c0:c0 + mb] = H[:mb, :nf]
+        H[0] = H[mb]
+        if not np.isfinite(H[0]).all():
+            bad = ~np.isfinite(hist[c0:c0 + mb]).all(axis=1)
+            k = c0 + (int(np.argmax(bad)) if bad.any() else mb)
+            raise SimulationError("linear plant: the closed-loop state became NaN or infinite",
+                                  time=k * dplant.h)
+    hist[N] = H[0, i_s:i_g]
+    # the records from the state history
+    X, Fa = hist[:, ix:ic], hist[:, ia:ih]
+    Vk = X[:N] @ Cv.T + W[:N] @ Dvw.T                  # v_k
+    Fd = Y + c * Vk                                    # F_d,k (Eq. 2)
+    F = (1 - m) * Fd + m * Fa[:N]                      # f_k, held over step k
+    Fp = np.vstack([np.zeros((1, nf)), F])             # f_{k-1}, k = 0..N
+    out = X @ plant.C.T + Fp @ plant.Du.T + W @ plant.Dw.T
+    ys = out[:N, so]
+    if noise is not None:
+        ys = ys + noise[:N]
+    Uref = hist[:N, ic:ia] @ law.Cc.T + ys @ Dcy.T + (Fp[:N] @ S.T) @ Dcu.T
+    Xc = hist[1:, ic:ia]                               # xc_{k+1}
+    Xh = Xc @ law.E.T if law.E is not None else np.zeros((N, 0))
+    law.finish(Xc[-1].copy(), F[-1] @ S.T, Uref[-1].copy(), F[-1].copy(),
+               Fa[N].copy(), Fd[-1].copy())
+    return out, F, Uref, Fd, Xh
 
 
 def simulate_linear_case(params: VehicleParams, settings, design=None, *,
