@@ -822,7 +822,7 @@ def build_parser() -> argparse.ArgumentParser:
              cmd_tune)
     sp.add_argument("--preset", choices=("Q1", "Q2"), default="Q2")
     sp.add_argument("--model", default="coupling",
-                    help="tuning plant: coupling, classic or detailed")
+                    help="tuning plant: coupling, classic, detailed or detailed-linear")
     sp.add_argument("--design-model", default=None,
                     help="model the LQG is designed on (default: the plant if reduced, "
                          "else coupling)")
@@ -889,7 +889,10 @@ def build_parser() -> argparse.ArgumentParser:
     sp = add("paper", "run the whole paper study (every figure and table), then the report",
              cmd_paper)
     sp.add_argument("--out", default="results/paper", metavar="DIR")
-    sp.add_argument("--plant", choices=("detailed", "coupling", "classic"), default="detailed")
+    sp.add_argument("--plant", choices=("detailed", "detailed-linear", "coupling", "classic"),
+                    default="detailed",
+                    help="study plant (default detailed, the nonlinear Exudyn model; "
+                         "detailed-linear: it linearised at each speed, docs/linear_plant.md)")
     sp.add_argument("--duration", type=float, default=60.0, metavar="S")
     sp.add_argument("--seeds", default="1,2,3", metavar="N,N,...")
     sp.add_argument("--jobs", type=int, default=None, metavar="N")

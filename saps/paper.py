@@ -180,9 +180,10 @@ def run_paper(out: Path, *, plant: str = "detailed", duration: float = 60.0, see
     if not (fig_dir / "modes.done").exists():
         _mode_pictures(params, plant, fig_dir)
     cal_file = out / "calibration.json"
-    if plant == "detailed" and not cal_file.exists():
-        from .detailed.calibration import calibrate_beam
-        r = calibrate_beam(params, duration=min(duration, 60.0))
+    if _detailed(plant) and not cal_file.exists():
+        from .detailed.calibration import MIN_RECORD_S, calibrate_beam
+        # (its own record: the cases' duration, within 10-60 s)
+        r = calibrate_beam(params, duration=min(max(duration, MIN_RECORD_S), 60.0))
         atomic_write_json(cal_file, {**r.to_json(), "t": r.t[::4], "fe": {k: v[::4] for k, v in r.fe.items()},
                                      "beam": {k: v[::4] for k, v in r.beam.items()}})
     atomic_write_json(out / "paper.json", {"plant": plant, "duration_s": duration,
@@ -192,13 +193,18 @@ def run_paper(out: Path, *, plant: str = "detailed", duration: float = 60.0, see
     return {"sweep": summary, "n_cases": len(cases)}
 
 
+def _detailed(plant: str) -> bool:
+    """The detailed Exudyn model, nonlinear or linearised (the same modes)."""
+    return plant in ("detailed", "detailed-linear")
+
+
 def _mode_pictures(params, plant, fig_dir: Path):
     """Fig. 3: pictures of the coupled bending modes (plant model, 6-14 Hz)."""
     from .io import atomic_write_text
     from .modal import reduced_modes
     from .plots import detailed_mode_drawing, reduced_mode_drawing, save_mode_pictures
     from .reduced import build_reduced
-    if plant == "detailed":
+    if _detailed(plant):
         from .detailed.linear import detailed_modes
         from .detailed.vehicle import build_detailed
         model = build_detailed(params, speed=230 / 3.6)
@@ -219,7 +225,7 @@ def _modes_json(params, plant):
     from .reduced import build_reduced
     out = {m: [x.to_json() for x in reduced_modes(build_reduced(params, m))]
            for m in ("classic", "coupling")}
-    if plant == "detailed":
+    if _detailed(plant):
         from .detailed.linear import detailed_modes
         out["detailed"] = [m.to_json() for m in detailed_modes(params, fmax=20.0)
                            if m.damping_ratio < 1.0]
@@ -558,13 +564,13 @@ def _modes_section(ctx: ReportContext):
                   left_columns=0)
     for png in sorted((ctx.run_dir / "figures").glob("fig3_*.png")):
         rep.image(png, f"Fig. 3: coupled car-body bending mode of the {plant} model ({png.stem})")
-    det = modes.get(plant if plant == "detailed" else "coupling", [])
+    det = modes.get("detailed" if _detailed(plant) else "coupling", [])
     # vertical bending (the participation counts every flexible coordinate,
     # so breathing, torsion and lateral bending are told apart by the label)
     bend = [m for m in det if m["participation"].get("carbody_bending", 0) >= 0.1
             and 6 <= m["frequency_hz"] <= 14 and "bending" in m["label"]
             and "lateral bending" not in m["label"]]
-    why = WHY["modes_detailed" if plant == "detailed" else "modes_reduced"]
+    why = WHY["modes_detailed" if _detailed(plant) else "modes_reduced"]
     for k, (fp, best) in enumerate(zip(PAPER["modes_hz"], _match_modes(PAPER["modes_hz"], bend))):
         ctx.comps.append(Comparison(
             f"coupled bending mode {k + 1}", fp, best["frequency_hz"] if best else None, "Hz",

@@ -1,5 +1,6 @@
 """The paper study pipeline on a small subset: run into a store, then the HTML report."""
 
+import json
 from html.parser import HTMLParser
 
 import pytest
@@ -27,6 +28,25 @@ def test_study_configs_cover_the_papers_figures():
     assert any(c.design_model == "classic" for c in cases)
     # (+ the single faults of the MR/fault study on the linearised detailed plant)
     assert {c.model for c in cases} == {"detailed", "coupling", "classic", "detailed-linear"}
+
+
+def test_paper_on_the_linearised_detailed_plant(tmp_path):
+    """``saps paper --plant detailed-linear``: the study's cases on the
+    linearised plant, the detailed model's modes in the report, which names
+    the plant."""
+    st = load_studies()
+    sub = {"fig15_speed_sweep": {**st["fig15_speed_sweep"], "speeds": [230],
+                                 "controllers": ["passive", "Q2"]}}
+    r = run_paper(tmp_path, plant="detailed-linear", duration=6.0, seeds=(1,), studies=sub,
+                  progress=False, jobs=1)
+    assert r["sweep"].failed == 0 and r["n_cases"] == 2
+    modes = json.loads((tmp_path / "modes.json").read_text())
+    # the detailed model's coupled car-body bending modes (paper: 8.0-11.8 Hz)
+    assert sum(1 for m in modes["detailed"] if 7.0 <= m["frequency_hz"] <= 13.0
+               and m["participation"].get("carbody_bending", 0.0) >= 0.15) >= 3
+    built = build_report(tmp_path, tmp_path / "report.html")
+    assert not built.partial
+    assert "(detailed-linear plant)" in built.html.read_text()
 
 
 def test_small_paper_run_and_report(tmp_path):

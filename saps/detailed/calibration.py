@@ -83,6 +83,10 @@ def _forces(n, fs, seed, rms_z, rms_x, cutoff=20.0):
     return rms_z * w[0], rms_x * w[1]
 
 
+#: shortest force record of :func:`calibrate_beam` [s]
+MIN_RECORD_S = 10.0
+
+
 def calibrate_beam(params: VehicleParams, carbody=None, *, fe_damping: float | None = None,
                    duration: float = 60.0, fs: float = 1000.0, seed: int = 1,
                    force_rms=(10e3, 5e3), xi_grid=None, hcb_grid=None) -> CalibrationResult:
@@ -105,9 +109,9 @@ def calibrate_beam(params: VehicleParams, carbody=None, *, fe_damping: float | N
     if not (0 < fe_damping < 1):
         raise SapsInputError("FE modal damping must be in (0, 1)", key="fe_damping",
                              value=fe_damping, allowed="0 < zeta < 1")
-    if not (duration >= 10):
+    if not (duration >= MIN_RECORD_S):
         raise SapsInputError("calibration record too short", key="duration", value=duration,
-                             allowed=">= 10 s")
+                             allowed=f">= {MIN_RECORD_S:g} s")
     if carbody is None:
         from .carbody import carbody_modes
         carbody = carbody_modes(params, converter="rigid")
