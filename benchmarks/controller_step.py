@@ -9,6 +9,7 @@ Rows:
   ideal damper update        SemiActiveDampers.update alone
   + MR dampers (inverse)     SAPSController.step, actuator "mr", inverse law
   + MR dampers (clipped)     the same with Dyke's clipped-optimal law
+  + MR dampers (lead)        the same with the inverse-lead law (where REF has it)
   MR damper update           MRDampers.update alone (model, driver, inverse law)
   + MR dampers, monitored    with the fault monitors on (no fault)
 
@@ -64,7 +65,7 @@ def cases(pkg, n, h=1e-3):
     fref = rng.standard_normal((n, 8)) * 2e3
     u = np.zeros(4)
     S = damper.SAPSController
-    return {
+    rows = {
         "controller only": (control.DiscreteLQG(design, h), lambda o, k: o.step(ys[k], u)),
         "+ ideal dampers": (S(design, p, h), lambda o, k: o.step(ys[k], v[k])),
         "ideal damper update": (damper.SemiActiveDampers.from_params(p, h),
@@ -77,10 +78,16 @@ def cases(pkg, n, h=1e-3):
         "+ MR dampers, monitored": (S(design, p, h, actuator="mr", monitor=True),
                                     lambda o, k: o.step(ys[k], v[k])),
     }
+    if "inverse-lead" in mr.COMMAND_LAWS:
+        rows["+ MR dampers (lead)"] = (S(design, p, h, actuator="mr", mr_command="inverse-lead"),
+                                       lambda o, k: o.step(ys[k], v[k]))
+    return rows
 
 
 def time_rows(sets, n, repeats):
     best = {(tag, label): np.inf for tag, rows in sets.items() for label in rows}
+    best.update({(tag, label): np.nan for tag in sets for label in sets["working copy"]
+                 if label not in sets[tag]})
     for _ in range(repeats):                       # alternate: the machine is noisy
         for tag, rows in sets.items():
             for label, (obj, call) in rows.items():
@@ -96,6 +103,8 @@ def differences(sets, n_check=5000):
     """max |f_new - f_ref| / max |f_ref| of each row over the same inputs."""
     out = {}
     for label in sets["working copy"]:
+        if not all(label in rows for rows in sets.values()):
+            continue
         res = []
         for tag in sets:
             obj, call = sets[tag][label]
@@ -127,7 +136,7 @@ def main(argv=None):
           + ("  max rel. force difference" if diff else ""))
     for label in sets["working copy"]:
         row = "  ".join(f"{best[t, label] * 1e6:14.2f}" for t in tags)
-        print(f"{label:>26}: {row}" + (f"  {diff[label]:.1e}" if diff else ""))
+        print(f"{label:>26}: {row}" + (f"  {diff[label]:.1e}" if label in diff else ""))
     print(f"(best of {args.repeats} x {n} steps each)")
     w = "working copy"
     extra = best[w, "+ MR dampers (inverse)"] - best[w, "controller only"] - best[w, "MR damper update"]

@@ -753,11 +753,14 @@ def build_parser() -> argparse.ArgumentParser:
         add_design(sp)
 
     def add_plant_options(sp):
+        from .mr_damper import COMMAND_LAWS
         sp.add_argument("--dampers", choices=("semi-active", "active", "mr"), default="semi-active",
                         help="semi-active (Eq. 2-3), mr (the MR damper of the vehicle file's "
                              "[mr_damper], docs/mr_damper.md) or an ideal actuator (reference only)")
-        sp.add_argument("--mr-command", choices=("inverse", "clipped"), default=None,
-                        help="MR dampers: command law, inverse (default) or Dyke's clipped-optimal")
+        sp.add_argument("--mr-command", choices=COMMAND_LAWS, default=None,
+                        help="MR dampers: command law, inverse (default), inverse-lead (the "
+                             "inverse with the driver's lags compensated) or Dyke's "
+                             "clipped-optimal")
         sp.add_argument("--fault", dest="faults", action="append", default=None, metavar="SPEC",
                         help="a damper or sensor fault, TARGET=MODE[@ONSET]: damperN=soft|hard, "
                              "SENSOR=lost|bias:VALUE (e.g. sensor_bogie1_front=bias:0.1); "

@@ -292,8 +292,8 @@ class SAPSController:
     lag : {"force", "coefficient"}
     time_constant : float, optional
         Override of T_r (diagnostics).
-    mr_command : {"inverse", "clipped"}
-        Command law of the MR dampers.
+    mr_command : {"inverse", "inverse-lead", "clipped"}
+        Command law of the MR dampers (:data:`saps.mr_damper.COMMAND_LAWS`).
     faults : list of str or saps.faults.Fault, optional
         Damper and sensor faults (:mod:`saps.faults`).
     fallback : {"observer", "passive", "none"}

@@ -53,7 +53,11 @@ Command laws (:class:`MRDampers`):
   measured force;
 * ``"inverse"``: with y and z frozen the force is (nearly) affine in u,
   ``f(u) = f0 + f1 u`` (chord between u = 0 and u_max), so
-  ``c = clip((f_ref - f0) / f1, 0, u_max)``.
+  ``c = clip((f_ref - f0) / f1, 0, u_max)``;
+* ``"inverse-lead"``: the inverse law on its inputs ``f_ref``, ``f0`` and
+  ``f1`` predicted one driver lag ahead (:class:`LeadPredictor`), so that
+  the filtered command u, which lags the coil command by the driver's
+  chain, arrives when the force is wanted.
 """
 
 from __future__ import annotations
@@ -66,7 +70,9 @@ import scipy.linalg as sl
 from .damper import WheelsetSharing
 from .errors import SapsInputError
 
-COMMAND_LAWS = ("clipped", "inverse")
+COMMAND_LAWS = ("clipped", "inverse", "inverse-lead")
+#: roll-off time constant of the lead law's derivative [s] (:class:`LeadPredictor`)
+LEAD_ROLL_OFF = 0.0
 
 def check_command_law(command: str) -> str:
     if command not in COMMAND_LAWS:
@@ -105,6 +111,110 @@ def _lag_chain(time_constants, h):
             M[i, i - 1] = 1.0 / tau
     E = sl.expm(M * h)
     return E[:m, :m], E[:m, m]
+
+
+def chain_delay(params) -> float:
+    """Mean delay of the driver's chain of first-order lags, ``sum T_i`` [s]
+    (current loop, field, ``1/eta``): the first moment of its impulse
+    response, the low-frequency slope of its phase, ``-omega sum T_i``."""
+    return params.current_time_constant + params.field_time_constant + 1.0 / params.eta
+
+
+class LeadPredictor:
+    r"""First-order prediction ``tau`` ahead of sampled signals: a lead filter.
+
+    ::
+
+        p[k] = x[k] + tau d[k],
+        d[k] = a d[k-1] + (1 - a) (x[k] - x[k-1]) / h,     a = exp(-h / T_r)
+
+    ``d`` is the backward difference through a first-order roll-off T_r
+    (``T_r = 0``: the plain difference).  In continuous time this is
+    ``P(s) = 1 + tau s / (1 + T_r s) = (1 + (tau + T_r) s) / (1 + T_r s)``:
+    a lead whose phase advance at low frequency is ``omega tau``, so in
+    series with a chain of lags of mean delay ``tau``
+    (:func:`chain_delay`) it cancels the chain's phase to first order.
+    Its only pole, ``a``, is in ``[0, 1)``: the filter is stable for every
+    ``tau``; its high-frequency gain is ``1 + tau / T_r`` (``1 + 2 tau / h``
+    at the Nyquist frequency for T_r = 0).  The first sample predicts no
+    change (``x[k-1] = x[k]``).
+
+    Parameters
+    ----------
+    tau : float
+        Prediction horizon [s], ``>= 0``.
+    h : float
+        Sampling interval [s].
+    roll_off : float
+        T_r [s], ``>= 0``.
+    """
+
+    def __init__(self, tau: float, h: float, roll_off: float = 0.0):
+        for key, value in (("lead_horizon", tau), ("lead_roll_off", roll_off)):
+            if not (value >= 0) or not math.isfinite(value):
+                raise SapsInputError("need a finite time >= 0", key=key, value=value,
+                                     allowed=">= 0 s")
+        self.tau, self.h, self.roll_off = float(tau), float(h), float(roll_off)
+        self.a = math.exp(-h / roll_off) if roll_off > 0 else 0.0
+        self._g = self.tau * (1.0 - self.a) / h       # tau (1 - a) / h
+        self.reset()
+
+    def reset(self):
+        self._x = None                  # last input
+        self._d = 0.0                   # tau d[k-1]
+
+    def __call__(self, x):
+        """``p[k]`` for the input ``x[k]`` (array or float)."""
+        x = np.asarray(x, float)
+        if self._x is None:
+            self._x = x
+        td = self.a * self._d + self._g * (x - self._x)
+        self._x, self._d = x, td
+        return x + td
+
+
+def linear_command_chain(ctrl, params, command: str = "inverse-lead", lead_horizon=None,
+                         lead_roll_off: float = LEAD_ROLL_OFF):
+    r"""The controller ``ctrl`` (a :class:`saps.linear_controller.DiscreteController`)
+    in series with the MR command chain made linear, as one controller::
+
+        w[k] ──► ctrl ──uref[k]──► lead (inverse-lead) ──p[k]──► driver lags ──► u[k]
+
+    The dampers as :class:`MRDampers` step them: the force held from sample k
+    is the chain's output at k, driven by the command of sample k-1 (no
+    feedthrough); the inverse law taken as exact (the force is the filtered
+    command, unit gain), the lead acting on the reference only.  Its
+    ``spectral_radius`` on the design model (:func:`saps.linear_controller.spectral_radius`,
+    ideal actuator) is the linear stability of the controller with the MR
+    chain; the semi-active bounds of the real damper are left out.  States
+    ``[xc, uref[k-1], tau d[k-1], chain (4 x m, wheelset-major)]``."""
+    from .linear_controller import N_INPUTS, DiscreteController
+    check_command_law(command)
+    h = ctrl.h
+    Phi, Gam = _lag_chain((params.current_time_constant, params.field_time_constant,
+                           1.0 / params.eta), h)
+    if command == "inverse-lead":
+        tau = chain_delay(params) if lead_horizon is None else lead_horizon
+        lead = LeadPredictor(tau, h, lead_roll_off)
+        a, g = lead.a, lead._g
+    else:
+        a = g = 0.0
+    m, nc, nw = len(Gam), ctrl.order, ctrl.Bc.shape[1]
+    eye = np.eye(N_INPUTS)
+    n = nc + 2 * N_INPUTS + N_INPUTS * m
+    xc, r, d, s = (slice(0, nc), slice(nc, nc + 4), slice(nc + 4, nc + 8), slice(nc + 8, n))
+    Ac, Bc = np.zeros((n, n)), np.zeros((n, nw))
+    Ac[xc, xc], Bc[xc] = ctrl.Ac, ctrl.Bc                       # the controller
+    Ac[r, xc], Bc[r] = ctrl.Cc, ctrl.Dc                         # uref[k]
+    # tau d[k] = a tau d[k-1] + g (uref[k] - uref[k-1]);  p = uref + tau d
+    Ac[d, xc], Bc[d], Ac[d, r], Ac[d, d] = g * ctrl.Cc, g * ctrl.Dc, -g * eye, a * eye
+    PhiK, GamK = np.kron(eye, Phi), np.kron(eye, Gam[:, None])
+    Ac[s, s] = PhiK                                             # s[k+1] = Phi s + Gam p[k]
+    Ac[s, xc], Bc[s] = (1 + g) * GamK @ ctrl.Cc, (1 + g) * GamK @ ctrl.Dc
+    Ac[s, r], Ac[s, d] = -g * GamK, a * GamK
+    Cc = np.zeros((N_INPUTS, n))
+    Cc[:, s] = np.kron(eye, np.eye(m)[-1][None, :])             # u[k]: the chain's output
+    return DiscreteController(Ac, Bc, Cc, np.zeros((N_INPUTS, nw)), h)
 
 
 class _Constants:
@@ -348,16 +458,30 @@ class MRDampers(WheelsetSharing):
     ----------
     params : saps.params.MRDamper
     n, step, per_wheelset : as for :class:`~saps.damper.SemiActiveDampers`
-    command : {"clipped", "inverse"}
+    command : {"clipped", "inverse", "inverse-lead"}
+        ``"inverse-lead"``: the inverse law with its inputs (the reference
+        and the frozen affine force ``f0 + f1 u``) predicted by a
+        :class:`LeadPredictor` one driver lag ahead.
     substeps : int
+    lead_horizon : float, optional
+        Prediction horizon of ``"inverse-lead"`` [s]; default the driver
+        chain's mean delay (:func:`chain_delay`).
+    lead_roll_off : float
+        Roll-off T_r of the prediction's derivative [s].
     """
 
     def __init__(self, params, n: int, step: float, command: str = "inverse",
-                 per_wheelset: int = 2, substeps: int = 1):
+                 per_wheelset: int = 2, substeps: int = 1, lead_horizon: float | None = None,
+                 lead_roll_off: float = LEAD_ROLL_OFF):
         self.command_law = check_command_law(command)
         self.n, self.per_wheelset = n, per_wheelset
         self._init_sharing()
         self.model = BoucWenDampers(params, n, step, substeps)
+        self.lead = None
+        if command == "inverse-lead":
+            tau = chain_delay(params) if lead_horizon is None else lead_horizon
+            # one predictor on the stacked inputs [f_ref; -f0; -f1] (3, n)
+            self.lead = LeadPredictor(tau, step, lead_roll_off)
         self.u_max = params.u_max
         self.monitor = False           # run the coil-current monitor
         self.reset()
@@ -373,6 +497,8 @@ class MRDampers(WheelsetSharing):
 
     def reset(self):
         self.model.reset()
+        if self.lead is not None:
+            self.lead.reset()
         self.force = np.zeros(self.n)
         self.demand = np.zeros(self.n)
         self.coil_command = np.zeros(self.n)      # applied (after a fault override)
@@ -393,9 +519,13 @@ class MRDampers(WheelsetSharing):
         # resisting force with the reference -f_ref)
         if self.command_law == "clipped":
             c = clipped_command(f_ref, f, u_max)
-        else:
+        elif self.lead is None:
             g0, g1 = mdl._Cf @ mdl._S         # -f0, -f1 of frozen_affine, in one product
             c = inverse_command(f_ref, g0, g1, u_max, zero=mdl._k.zero, tiny=mdl._k.tiny)
+        else:
+            # the reference and the frozen affine force one driver lag ahead
+            r, g0, g1 = self.lead(np.vstack([f_ref, mdl._Cf @ mdl._S]))
+            c = inverse_command(r, g0, g1, u_max, zero=mdl._k.zero, tiny=mdl._k.tiny)
         if self.hold is not None:
             c = self.hold
         if self.monitor:

@@ -9,8 +9,8 @@ reads them back from the store (:func:`mr_section`)::
     ──────────────────────────────           ─────────────────────────────────
     passive vehicle                          passive, ideal, MR (references)
     ideal damper of the paper (Eq. 2-3)      every single fault x speeds, MR
-    MR damper, inverse law                     dampers, inverse law, fallback
-    MR damper, clipped-optimal law             observer (the default)
+    MR damper, each law of mr_commands         dampers, the first law, fallback
+      (default inverse-lead, inverse)          observer (the default)
     ideal damper, d_min = MR off-state       at fallback_speeds: the same faults
                                                with every other fallback
     worst single faults (spot checks) ◄───── ranked on the fault plant
@@ -42,15 +42,11 @@ from .faults import SENSOR_NAMES
 
 POSITIONS = ("front", "centre")
 BAND = "8-16"
-#: what a variant of the main comparison sets on its case
-VARIANTS = {
-    "passive": {"controller": "passive"},
-    "ideal (paper, Eq. 2-3)": {},
-    "MR, inverse law": {"dampers": "mr"},
-    "MR, clipped-optimal law": {"dampers": "mr", "mr_command": "clipped"},
-    "ideal, d_min = MR off-state": {"d_min": "off-state"},
-}
-_DEFAULTS = {"fault_plant": "detailed-linear", "fallbacks": ["observer", "passive", "none"],
+IDEAL, OFF_STATE = "ideal (paper, Eq. 2-3)", "ideal, d_min = MR off-state"
+#: the MR command laws by the names the section gives them
+LAW_NAMES = {"inverse-lead": "MR, inverse-lead law", "inverse": "MR, inverse law",
+             "clipped": "MR, clipped-optimal law"}
+_DEFAULTS = {"mr_commands": ["inverse-lead", "inverse"], "fault_plant": "detailed-linear", "fallbacks": ["observer", "passive", "none"],
              "fallback_speeds": [230], "spot_checks": 3, "rating_n": 5000.0,
              "sensor_bias": 0.1, "off_state_amplitude_mm": 0.7, "off_state_frequency_hz": 12.0}
 
@@ -68,6 +64,12 @@ def settings(cfg: dict) -> dict:
         raise SapsInputError("fallbacks: the default (observer) first, then others",
                              source=src, key="fallbacks", value=s["fallbacks"],
                              allowed=", ".join(FALLBACKS))
+    laws = s["mr_commands"]
+    if (not isinstance(laws, list) or not laws or len(set(laws)) != len(laws)
+            or any(law not in LAW_NAMES for law in laws)):
+        raise SapsInputError("mr_commands: MR command laws, each once (the first is the law "
+                             "of the fault cases)", source=src, key="mr_commands", value=laws,
+                             allowed=", ".join(LAW_NAMES))
     for key in ("rating_n", "sensor_bias", "off_state_amplitude_mm", "off_state_frequency_hz"):
         v = s[key]
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
@@ -97,6 +99,29 @@ def single_faults(n_dampers: int = 8, bias: float = 0.1) -> list[str]:
     return out
 
 
+def variants(s: dict) -> dict:
+    """What each variant of the main comparison sets on its case, by name:
+    passive, the ideal damper, the MR damper with each law of ``mr_commands``,
+    the ideal damper with the MR off-state."""
+    out = {"passive": {"controller": "passive"}, IDEAL: {}}
+    for law in s["mr_commands"]:
+        # (the default law is left out of the case: the case ids stay those of the
+        # results stored before the field, see saps.run.Case)
+        out[LAW_NAMES[law]] = {"dampers": "mr", **({} if law == "inverse" else
+                                                    {"mr_command": law})}
+    out[OFF_STATE] = {"d_min": "off-state"}
+    return out
+
+
+def fault_law(s: dict) -> str:
+    """The name of the MR variant the fault cases run with (the first law)."""
+    return LAW_NAMES[s["mr_commands"][0]]
+
+
+def _mr_fields(s: dict) -> dict:
+    return variants(s)[fault_law(s)]
+
+
 def off_state(params, s: dict) -> float:
     """The MR damper's off-state [N s/m]: its equivalent damping with the coil
     off at the operating point of the study, to 3 significant digits (a case
@@ -122,8 +147,8 @@ def _case(base: dict, **fields):
     return Case(**{**base, **fields})
 
 
-def variant_case(base: dict, name: str, speed: float, d_min: float, model: str):
-    fields = dict(VARIANTS[name])
+def variant_case(base: dict, name: str, speed: float, d_min: float, model: str, s: dict):
+    fields = dict(variants(s)[name])
     if fields.get("d_min") == "off-state":
         fields["d_min"] = d_min
     return _case(base, model=model, speed_kmh=float(speed), **fields)
@@ -140,14 +165,14 @@ def study_cases(cfg: dict, *, plant: str, duration: float, seeds, track: str, dt
     cases = []
     speeds = [float(v) for v in s["speeds"]]
     for v in speeds:
-        cases += [variant_case(base, name, v, d_min, main) for name in VARIANTS]
-        cases += [variant_case(base, name, v, d_min, fplant) for name in
-                  ("passive", "ideal (paper, Eq. 2-3)", "MR, inverse law")]
+        cases += [variant_case(base, name, v, d_min, main, s) for name in variants(s)]
+        cases += [variant_case(base, name, v, d_min, fplant, s) for name in
+                  ("passive", IDEAL, fault_law(s))]
         for fb in s["fallbacks"]:
             if fb != "observer" and not any(abs(v - w) < 1e-9 for w in s["fallback_speeds"]):
                 continue
-            cases += [_case(base, model=fplant, speed_kmh=v, dampers="mr", faults=(f,),
-                            fallback=fb) for f in study_faults(s)]
+            cases += [_case(base, model=fplant, speed_kmh=v, faults=(f,), fallback=fb,
+                            **_mr_fields(s)) for f in study_faults(s)]
     return list(dict.fromkeys(cases))
 
 
@@ -175,14 +200,14 @@ def fault_table(store, digest, cfg, *, plant, duration, seeds, track, dt, params
     d_min = off_state(params, s)
     refs, rows = {}, []
     for v in (float(x) for x in s["speeds"]):
-        refs[v] = {name: _lookup(store, digest, variant_case(base, name, v, d_min, fplant))
-                   for name in ("passive", "ideal (paper, Eq. 2-3)", "MR, inverse law")}
+        refs[v] = {name: _lookup(store, digest, variant_case(base, name, v, d_min, fplant, s))
+                   for name in ("passive", IDEAL, fault_law(s))}
         for fb in s["fallbacks"]:
             if fb != "observer" and not any(abs(v - w) < 1e-9 for w in s["fallback_speeds"]):
                 continue
             for f in study_faults(s):
-                rec = _lookup(store, digest, _case(base, model=fplant, speed_kmh=v, dampers="mr",
-                                                   faults=(f,), fallback=fb))
+                rec = _lookup(store, digest, _case(base, model=fplant, speed_kmh=v, faults=(f,),
+                                                   fallback=fb, **_mr_fields(s)))
                 rows.append({"fault": f, "speed": v, "fallback": fb, "rec": rec})
     return refs, rows
 
@@ -207,7 +232,7 @@ def spot_cases(worst, cfg, *, plant, duration, seeds, track, dt):
     main, fplant = _plants(s, plant)
     if main == fplant:
         return []
-    return [_case(base, model=main, speed_kmh=v0, dampers="mr", faults=(f,)) for f in worst]
+    return [_case(base, model=main, speed_kmh=v0, faults=(f,), **_mr_fields(s)) for f in worst]
 
 
 def follow_up_cases(cfg, store, *, plant, duration, seeds, track, dt, params) -> list:
@@ -268,8 +293,10 @@ def mr_section(ctx, name, cfg):
         f"designed on the 7-DOF-Coupling model; vehicle {params.source} (digest {digest}). "
         f"Dampers: the paper's ideal damper (Eq. 2-3, {sa.d_min / 1e3:g}-{sa.d_max / 1e3:g} kN s/m, "
         f"T_r = {1e3 * sa.time_constant:g} ms), the MR damper of the vehicle file's [mr_damper] "
-        "(modified Bouc-Wen, driver and command law, docs/mr_damper.md) with the inverse and "
-        "Dyke's clipped-optimal law, and the ideal damper with d_min = the MR damper's off-state, "
+        "(modified Bouc-Wen, driver and command law, docs/mr_damper.md) with the "
+        + " and the ".join(f"{law} law" for law in s["mr_commands"])
+        + " (inverse-lead: the inverse law on its inputs predicted one driver lag ahead), "
+        "and the ideal damper with d_min = the MR damper's off-state, "
         f"{d_min / 1e3:.3g} kN s/m (its equivalent damping with the coil off at "
         f"{s['off_state_amplitude_mm']:g} mm, {s['off_state_frequency_hz']:g} Hz): the difference "
         "between that and the MR damper is the MR dynamics (hysteresis, locking at small "
@@ -281,9 +308,9 @@ def mr_section(ctx, name, cfg):
     # -------------------------------------------------------------- main comparison
     table, recs = [], {}
     for v in (float(x) for x in s["speeds"]):
-        ref = _lookup(store, digest, variant_case(base, "passive", v, d_min, main))
-        for vname in VARIANTS:
-            rec = _lookup(store, digest, variant_case(base, vname, v, d_min, main))
+        ref = _lookup(store, digest, variant_case(base, "passive", v, d_min, main, s))
+        for vname in variants(s):
+            rec = _lookup(store, digest, variant_case(base, vname, v, d_min, main, s))
             recs[v, vname] = rec
             if rec is None:
                 table.append([f"{v:g}", vname] + ["–"] * 5)
@@ -300,7 +327,8 @@ def mr_section(ctx, name, cfg):
               f"MR damper and ideal damper, {s['controller']}, {main} plant: value (change vs "
               "passive); non-dissipative: share of samples with F v > 0", left_columns=2)
     v_acc = 230.0 if any(abs(float(x) - 230) < 1e-9 for x in s["speeds"]) else float(s["speeds"][0])
-    curves = [(vn, *ctx.psd(recs[v_acc, vn], "centre")) for vn in VARIANTS if recs.get((v_acc, vn))]
+    curves = [(vn, *ctx.psd(recs[v_acc, vn], "centre")) for vn in variants(s)
+              if recs.get((v_acc, vn))]
     if curves:
         rep.figure(plot_psds(curves, f"car-body centre, {v_acc:g} km/h, {main} plant"),
                    f"MR damper beside the ideal damper: centre PSD at {v_acc:g} km/h")
@@ -316,12 +344,12 @@ def mr_section(ctx, name, cfg):
 
 def _acceptance(recs, v, s) -> list[str]:
     """The checks of issue 13 at ``v`` (the MR damper with each law)."""
-    ref, ideal = recs.get((v, "passive")), recs.get((v, "ideal (paper, Eq. 2-3)"))
+    ref, ideal = recs.get((v, "passive")), recs.get((v, IDEAL))
     if ref is None or ideal is None:
         return [f"The acceptance checks at {v:g} km/h need the passive and ideal cases (missing)."]
     out = []
     cut_i = 100 * (1 - _ratio(ideal, ref, "centre"))
-    for law in ("MR, inverse law", "MR, clipped-optimal law"):
+    for law in (LAW_NAMES[name] for name in s["mr_commands"]):
         rec = recs.get((v, law))
         if rec is None:
             out.append(f"{law}: missing")
@@ -364,10 +392,11 @@ def _fault_tables(rep, refs, rows, s, fplant):
         f"detection ({v0:g} km/h)"]
     healthy = ["healthy MR"]
     for v in speeds:
-        rec, ref = refs[v].get("MR, inverse law"), refs[v].get("passive")
+        rec, ref = refs[v].get(fault_law(s)), refs[v].get("passive")
         healthy += ([_pct(_ratio(rec, ref, p)) for p in POSITIONS] if rec and ref else ["–", "–"])
     table.insert(0, healthy + [""])
-    rep.table(head, table, f"Single faults, MR dampers (inverse law), fallback observer, {fplant} "
+    rep.table(head, table, f"Single faults, MR dampers ({s['mr_commands'][0]} law), fallback "
+              f"observer, {fplant} "
               "plant: N_MVz change vs the passive vehicle ('!' = worse than passive by more than "
               "10 %)", left_columns=1)
     from .faults import Monitoring
@@ -418,13 +447,13 @@ def _spot_table(ctx, rep, digest, base, recs, refs, worst, s, main, fplant, d_mi
     ref_l = refs.get(v0, {}).get("passive")
     rows = []
     for label, lin_case, nl_rec in (
-            [("healthy ideal", variant_case(base, "ideal (paper, Eq. 2-3)", v0, d_min, fplant),
-              recs.get((v0, "ideal (paper, Eq. 2-3)"))),
-             ("healthy MR", variant_case(base, "MR, inverse law", v0, d_min, fplant),
-              recs.get((v0, "MR, inverse law")))]
-            + [(f, _case(base, model=fplant, speed_kmh=v0, dampers="mr", faults=(f,)),
-                _lookup(ctx.store, digest, _case(base, model=main, speed_kmh=v0, dampers="mr",
-                                                 faults=(f,)))) for f in worst]):
+            [("healthy ideal", variant_case(base, IDEAL, v0, d_min, fplant, s),
+              recs.get((v0, IDEAL))),
+             ("healthy MR", variant_case(base, fault_law(s), v0, d_min, fplant, s),
+              recs.get((v0, fault_law(s))))]
+            + [(f, _case(base, model=fplant, speed_kmh=v0, faults=(f,), **_mr_fields(s)),
+                _lookup(ctx.store, digest, _case(base, model=main, speed_kmh=v0, faults=(f,),
+                                                 **_mr_fields(s)))) for f in worst]):
         lin = _lookup(ctx.store, digest, lin_case)
         row = [label]
         for rec, ref in ((lin, ref_l), (nl_rec, ref_nl)):

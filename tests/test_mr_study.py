@@ -6,7 +6,7 @@ import pytest
 from saps.errors import SapsInputError
 from saps.faults import SENSOR_NAMES, parse_faults
 from saps.mr_damper import equivalent_damping
-from saps.mr_study import (VARIANTS, off_state, settings, single_faults, study_cases,
+from saps.mr_study import (off_state, settings, single_faults, study_cases, variants,
                            worst_faults)
 from saps.paper import load_studies, paper_cases
 from saps.params import load_vehicle
@@ -52,12 +52,15 @@ def test_study_cases(vehicle, cfg):
         c.resolved().check()
     main = [c for c in cases if c.model == "detailed"]
     lin = [c for c in cases if c.model == "detailed-linear"]
-    assert len(main) == 3 * len(VARIANTS) and {c.seed for c in cases} == {1}
+    assert len(main) == 3 * len(variants(settings(cfg))) == 3 * 5 and {c.seed for c in cases} == {1}
     assert {c.d_min for c in main} == {None, off_state(vehicle, settings(cfg))}
     assert {(c.dampers, c.mr_command) for c in main if not c.passive} == {
-        ("semi-active", "inverse"), ("mr", "inverse"), ("mr", "clipped")}
+        ("semi-active", "inverse"), ("mr", "inverse"), ("mr", "inverse-lead")}
     faulty = [c for c in lin if c.faults]
-    assert all(c.dampers == "mr" and c.controller == "Q2-tuned" for c in faulty)
+    # the fault cases (and their healthy reference) run the first law, inverse-lead
+    assert all(c.dampers == "mr" and c.mr_command == "inverse-lead" and
+               c.controller == "Q2-tuned" for c in faulty)
+    assert {c.mr_command for c in lin if c.dampers == "mr" and not c.faults} == {"inverse-lead"}
     assert len([c for c in faulty if c.fallback == "observer"]) == 3 * 30
     assert {c.speed_kmh for c in faulty if c.fallback != "observer"} == {230.0}
     assert len(faulty) == 3 * 30 + 2 * 30
@@ -69,7 +72,9 @@ def test_study_cases(vehicle, cfg):
 
 @pytest.mark.parametrize("change", [{"fallbacks": ["passive"]}, {"fallbacks": ["observer", "pray"]},
                                     {"rating_n": -1.0}, {"spot_checks": 1.5},
-                                    {"controller": None}])
+                                    {"controller": None}, {"mr_commands": []},
+                                    {"mr_commands": ["inverse", "inverse"]},
+                                    {"mr_commands": ["inverse-lag"]}])
 def test_bad_study_settings(cfg, change):
     with pytest.raises(SapsInputError):
         settings({**cfg, **change})
@@ -107,7 +112,7 @@ def test_small_study_run_and_section(tmp_path, cfg):
     assert not built.partial
     text = built.html.read_text()
     for fragment in ("MR damper and ideal damper, Q2-tuned, coupling plant",
-                     "Single faults, MR dampers (inverse law)", "Fallbacks at 230 km/h",
+                     "Single faults, MR dampers (inverse-lead law)", "Fallbacks at 230 km/h",
                      "observer without sensor_bogie1_front", "centre N_MVz cut",
                      "ideal, d_min = MR off-state"):
         assert fragment in text, fragment
