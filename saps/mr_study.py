@@ -46,7 +46,8 @@ IDEAL, OFF_STATE = "ideal (paper, Eq. 2-3)", "ideal, d_min = MR off-state"
 #: the MR command laws by the names the section gives them
 LAW_NAMES = {"inverse-lead": "MR, inverse-lead law", "inverse": "MR, inverse law",
              "clipped": "MR, clipped-optimal law"}
-_DEFAULTS = {"mr_commands": ["inverse-lead", "inverse"], "fault_plant": "detailed-linear", "fallbacks": ["observer", "passive", "none"],
+_DEFAULTS = {"mr_commands": ["inverse-lead", "inverse"], "fault_plant": "detailed-linear",
+             "fallbacks": ["observer", "passive", "none"],
              "fallback_speeds": [230], "spot_checks": 3, "rating_n": 5000.0,
              "sensor_bias": 0.1, "off_state_amplitude_mm": 0.7, "off_state_frequency_hz": 12.0}
 
@@ -295,8 +296,9 @@ def mr_section(ctx, name, cfg):
         f"T_r = {1e3 * sa.time_constant:g} ms), the MR damper of the vehicle file's [mr_damper] "
         "(modified Bouc-Wen, driver and command law, docs/mr_damper.md) with the "
         + " and the ".join(f"{law} law" for law in s["mr_commands"])
-        + " (inverse-lead: the inverse law on its inputs predicted one driver lag ahead), "
-        "and the ideal damper with d_min = the MR damper's off-state, "
+        + (" (inverse-lead: the inverse law on its inputs predicted one driver lag ahead)"
+           if "inverse-lead" in s["mr_commands"] else "")
+        + ", and the ideal damper with d_min = the MR damper's off-state, "
         f"{d_min / 1e3:.3g} kN s/m (its equivalent damping with the coil off at "
         f"{s['off_state_amplitude_mm']:g} mm, {s['off_state_frequency_hz']:g} Hz): the difference "
         "between that and the MR damper is the MR dynamics (hysteresis, locking at small "
