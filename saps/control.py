@@ -78,7 +78,8 @@ class ControllerDesignError(SapsInputError):
 PRESET_KINDS = ("lqg", "scheduled", "skyhook", "hinf")
 #: the parameter table of a preset: LQG weights, or the parameters of another kind
 _TABLE = {"lqg": "weights", "scheduled": "weights"}
-_SCALARS = ("command", "tuned_on", "ratio_front", "ratio_centre", "peak_force_n", "saps_version")
+_SCALARS = ("command", "tuned_on", "ratio_front", "ratio_centre", "peak_force_n", "saps_version",
+            "weight_table")
 PRESET_HEADER = """\
 # Controller presets found by `saps tune` (the paper's procedure, §4-5.1).
 # Written by `saps tune --write`; each entry names the command that reproduces it.
@@ -99,6 +100,11 @@ def controller_presets(path: Path | None = None) -> dict:
     ------
     SapsInputError
         An unknown kind, or a parameter table that is missing or not numeric.
+
+    A ``scheduled`` preset may name a ``weight_table`` file (beside this one)
+    instead of its ``weights``: LQG weights per grid speed
+    (:class:`saps.schedule.WeightTable`), read and validated here and given
+    flattened as its parameters (``{"cz@150": ...}``).
     """
     path = TUNED_FILE if path is None else Path(path)
     if not path.exists():
@@ -115,6 +121,15 @@ def controller_presets(path: Path | None = None) -> dict:
                                  key=f"preset.{name}.kind", value=kind,
                                  allowed=", ".join(PRESET_KINDS))
         table = _TABLE.get(kind, "parameters")
+        if kind == "scheduled" and "weight_table" in entry:
+            from .schedule import WeightTable
+            wt = entry["weight_table"]
+            if not isinstance(wt, str) or table in entry:
+                raise SapsInputError("weight_table is a file name, given instead of weights",
+                                     source=str(path), key=f"preset.{name}.weight_table", value=wt)
+            out[name] = {**{k: v for k, v in entry.items() if k != "kind"}, "kind": kind,
+                         "parameters": WeightTable.load(path.parent / wt).flat()}
+            continue
         params = entry.get(table)
         if not isinstance(params, dict) or not all(
                 isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
@@ -157,6 +172,9 @@ def store_preset(name: str, entry: dict, path: Path | None = None) -> Path:
                 continue
             v = e[k]
             lines.append(f'{k} = "{v}"' if isinstance(v, str) else f"{k} = {float(v):.6g}")
+        if "weight_table" in e:                      # the weights are in that file
+            lines.append("")
+            continue
         lines.append(f'[preset."{pname}".{_TABLE.get(e["kind"], "parameters")}]')
         for k, v in e["parameters"].items():
             lines.append(f"{k} = {float(v):.6g}")

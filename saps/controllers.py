@@ -8,7 +8,9 @@ Kinds
     one-at-a-time presets, the tuned presets, ``--weights``.
 ``scheduled``
     Gain-scheduled LQG over speed (:mod:`saps.schedule`): ``NAME-scheduled``
-    for any LQG preset NAME, e.g. ``Q2-scheduled``.
+    for any LQG preset NAME, e.g. ``Q2-scheduled`` (the same weights at every
+    grid speed), or a ``scheduled`` preset with weights per grid speed
+    (``weight_table``, :class:`saps.schedule.WeightTable`).
 ``skyhook``
     Modal skyhook on the 4 bogie accelerometers (:mod:`saps.skyhook`):
     ``skyhook`` (untuned defaults) and the tuned presets.
@@ -116,8 +118,9 @@ def design(params: VehicleParams, controller, *, design_model: str = "coupling",
     if spec.kind == "lqg":
         return design_lqg(params, spec.parameters, speed=speed, **common)
     if spec.kind == "scheduled":
-        from .schedule import design_scheduled
-        return design_scheduled(params, spec.parameters, **common)
+        from .schedule import design_scheduled, split_weights
+        weights, table = split_weights(spec.parameters)
+        return design_scheduled(params, weights, weights_at=table, **common)
     if spec.kind == "skyhook":
         from .skyhook import design_skyhook
         return design_skyhook(params, **spec.parameters, name=spec.name,

@@ -316,9 +316,11 @@ def _check_weights(name, value):
     if value is None:
         return None
     from .control import WEIGHTS
+    from .schedule import TABLE_SEP, WeightTable
     for k, w in value:
-        validate.choice(name, k, WEIGHTS)
+        validate.choice(name, k.partition(TABLE_SEP)[0], WEIGHTS)
         validate.non_negative(f"{name}.{k}", w)
+    WeightTable.from_flat(dict(value))           # per grid speed (NAME@KMH): a valid table
     return value
 
 
@@ -733,8 +735,10 @@ def design_controller(case: Case, params):
         return None
     from .control import NoiseModel
     from .controllers import SCHEDULED_SUFFIX, ControllerSpec, design, resolve
+    from .schedule import TABLE_SEP
     if case.weights is not None:
-        kind = "scheduled" if case.controller.endswith(SCHEDULED_SUFFIX) else "lqg"
+        per_speed = any(TABLE_SEP in k for k, _ in case.weights)
+        kind = "scheduled" if case.controller.endswith(SCHEDULED_SUFFIX) or per_speed else "lqg"
         spec = ControllerSpec(case.controller, kind, dict(case.weights))
     else:
         spec = resolve(case.controller)
@@ -752,12 +756,14 @@ def design_controller(case: Case, params):
     return _DESIGNS[key]
 
 
-def simulate_case(case: Case, params) -> tuple[Result, object]:
+def simulate_case(case: Case, params, controller=None) -> tuple[Result, object]:
     """Run one case on its plant: ``(result, controller)``.
 
     The case is checked, its controller designed (:func:`design_controller`)
-    on ``params``, the plant looked up and run on :meth:`Case.plant_vehicle`
-    (``params`` changed by the uncertainty knobs of the case), and the result
+    on ``params`` (or ``controller``, a design made by the caller, is used:
+    a study designing outside the registry, e.g. one grid speed of a
+    schedule, :func:`saps.schedule.tune_at_speed`), the plant looked up and
+    run on :meth:`Case.plant_vehicle` (``params`` changed by the uncertainty knobs of the case), and the result
     checked for NaN and inf.
     A plant hands :meth:`Case.controller_options` (MR command law, faults,
     fallback, off-state) to :class:`saps.damper.SAPSController`; the case
@@ -766,7 +772,8 @@ def simulate_case(case: Case, params) -> tuple[Result, object]:
     case = case.resolved().check()
     plant = get_plant(case.model)
     vehicle = case.plant_vehicle(params)          # the uncertainty knobs: the plant only
-    controller = design_controller(case, params)
+    if controller is None:
+        controller = design_controller(case, params)
     result = plant(case, vehicle, controller)
     result.meta["case"] = case.to_dict()
     if vehicle is not params:

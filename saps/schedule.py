@@ -11,8 +11,13 @@ with speed (the 5.45 m slab passes at f = v / 5.45 m: 7.6 Hz at 150 km/h,
   LQR gain and the observer, changes with speed;
 * the Kalman gain: its track-noise model is computed at v
   (:meth:`saps.control.NoiseModel.track_intensities`);
-* the weights only where a study shows it pays (``weights_at``; default:
-  the same weights at every speed; docs/control.md has the study).
+* the weights, where a study shows it pays: ``weights_at`` (default: the
+  same weights at every speed), e.g. a :class:`WeightTable` of weights per
+  grid speed tuned at each speed (:func:`tune_at_speed`,
+  studies/schedule_weights.py), which a ``kind = "scheduled"`` preset of
+  models/controllers.toml names by ``weight_table``.  Each grid design is
+  made with its own weights; the matrices are interpolated as below (the
+  weights are not).  docs/control.md has the study.
 
 Design grid: every 20 km/h over 150-350 km/h plus the slab resonance speeds
 157, 173, 212 and 230 km/h (:data:`SCHEDULE_SPEEDS_KMH`), one
@@ -53,7 +58,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .control import NoiseModel, R_WEIGHT, ControllerDesignError, DiscreteLQG, design_lqg
+from .control import (WEIGHTS, NoiseModel, R_WEIGHT, ControllerDesignError, DiscreteLQG,
+                      design_lqg)
 from .errors import SapsInputError
 from .linear_controller import (DiscreteController, LinearSAPSController, _plant_zoh,
                                 check_closed_loop, spectral_radius)
@@ -182,7 +188,9 @@ class ScheduledLQG:
         return {"controller": self.name, "kind": self.kind, "design_model": self.design_model,
                 "weights": self.weights, "R": self.r_weight,
                 "schedule": {**self.schedule, "speeds_kmh": [float(v * 3.6) for v in self.speeds],
-                             "weights_scheduled": self.weights_at is not None},
+                             "weights_scheduled": self.weights_at is not None,
+                             **({"weights_kmh": {f"{k:g}": w for k, w in self.weights_at.weights.items()}}
+                                if isinstance(self.weights_at, WeightTable) else {})},
                 "stability": {"grid_max_radius": max(c["grid"].values()),
                               "dense_max_radius": c["dense_max_radius"],
                               "dense_max_at_kmh": c["dense_max_at_kmh"],
@@ -235,8 +243,22 @@ class ScheduledSAPSController(LinearSAPSController):
         return super().step(ys, v, x_true=x_true)
 
 
+def design_at_speed(params: VehicleParams, weights: dict, speed_kmh: float, *,
+                    design_model: str = "coupling", noise: NoiseModel = NoiseModel(),
+                    r_weight: float = R_WEIGHT, name: str = "scheduled",
+                    controller_rate: float = 1000.0, yaw: bool = True, kalman: bool = True,
+                    kalman_speed: float = REFERENCE_SPEED):
+    """The grid design of a schedule at ``speed_kmh``: :func:`saps.control.design_lqg`
+    on the vehicle with its yaw equivalents at v / L_slab (``yaw``), the Kalman
+    noise model at v (``kalman``; else at ``kalman_speed`` [m/s])."""
+    v = speed_kmh / 3.6
+    return design_lqg(params_at_speed(params, v, yaw), weights, design_model=design_model,
+                      speed=v if kalman else kalman_speed, noise=noise, r_weight=r_weight,
+                      name=name, controller_rate=controller_rate)
+
+
 def design_scheduled(params: VehicleParams, weights: dict, *, design_model: str = "coupling",
-                     speeds_kmh=SCHEDULE_SPEEDS_KMH, noise: NoiseModel = NoiseModel(),
+                     speeds_kmh=None, noise: NoiseModel = NoiseModel(),
                      r_weight: float = R_WEIGHT, name: str = "scheduled",
                      controller_rate: float = 1000.0, yaw: bool = True, kalman: bool = True,
                      weights_at=None, kalman_speed: float = REFERENCE_SPEED,
@@ -247,13 +269,15 @@ def design_scheduled(params: VehicleParams, weights: dict, *, design_model: str 
     ----------
     weights : dict
         Named weights of Eq. 19, the same at every speed unless ``weights_at``.
-    speeds_kmh : sequence of float
-        Design grid [km/h], at least two speeds.
+    speeds_kmh : sequence of float, optional
+        Design grid [km/h], at least two speeds (default: the speeds of a
+        :class:`WeightTable` ``weights_at``, else :data:`SCHEDULE_SPEEDS_KMH`).
     yaw, kalman : bool
         Schedule the yaw-damper equivalents / the Kalman noise model (False:
         the vehicle file's ``equivalent_frequency`` / ``kalman_speed``).
     weights_at : callable, optional
-        ``weights_at(speed_kmh) -> dict``: weights per grid speed.
+        ``weights_at(speed_kmh) -> dict``: weights per grid speed, e.g. a
+        :class:`WeightTable`; each grid design is made with its own weights.
 
     Raises
     ------
@@ -261,6 +285,9 @@ def design_scheduled(params: VehicleParams, weights: dict, *, design_model: str 
         A grid design that cannot be made, or a loop that is not stable at a
         grid speed or between grid speeds.
     """
+    if speeds_kmh is None:
+        speeds_kmh = (weights_at.speeds_kmh if isinstance(weights_at, WeightTable)
+                      else SCHEDULE_SPEEDS_KMH)
     grid = np.unique(np.asarray(speeds_kmh, float))
     if grid.size < 2 or not np.isfinite(grid).all() or grid.min() <= 0:
         raise SapsInputError("a speed schedule needs at least two positive speeds",
@@ -268,21 +295,208 @@ def design_scheduled(params: VehicleParams, weights: dict, *, design_model: str 
     if not (check_step_kmh > 0):
         raise SapsInputError("stability check step must be > 0", key="check_step_kmh",
                              value=check_step_kmh, allowed="> 0 km/h")
-    designs = []
-    for kmh in grid:
-        v = kmh / 3.6
-        w = dict(weights_at(kmh)) if weights_at is not None else dict(weights)
-        p = params_at_speed(params, v, yaw)
-        designs.append(design_lqg(p, w, design_model=design_model,
-                                  speed=v if kalman else kalman_speed, noise=noise,
-                                  r_weight=r_weight, name=f"{name}@{kmh:g}",
-                                  controller_rate=controller_rate))
+    designs = [design_at_speed(params, dict(weights_at(kmh)) if weights_at is not None
+                               else dict(weights), kmh, design_model=design_model, noise=noise,
+                               r_weight=r_weight, name=f"{name}@{kmh:g}",
+                               controller_rate=controller_rate, yaw=yaw, kalman=kalman,
+                               kalman_speed=kalman_speed) for kmh in grid]
     sched = ScheduledLQG(name=name, weights=dict(weights), speeds=grid / 3.6, designs=designs,
                          h=1.0 / controller_rate, design_model=design_model,
                          schedule={"yaw": yaw, "kalman": kalman},
                          params=params, noise=noise, r_weight=r_weight, weights_at=weights_at)
     sched.check(step_kmh=check_step_kmh)
     return sched
+
+
+# ------------------------------------------------------------------ weights per grid speed
+#: separator of a weight table flattened into LQG weights: ``"cz@150"``
+TABLE_SEP = "@"
+
+
+def _finite_weight(source, key, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
+            np.isfinite(value) and value >= 0):
+        raise SapsInputError("a weight must be a finite number >= 0", source=source, key=key,
+                             value=value, allowed=">= 0")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class WeightTable:
+    """LQG weights (Eq. 19) per grid speed of a schedule: ``weights[kmh] =
+    {name: w}``.  Called as ``weights_at`` of :func:`design_scheduled`, it
+    gives the weights *at a grid speed only* (a speed not in the table is an
+    error): each grid design is made with its own weights and the controller
+    matrices are interpolated between them as always (module docstring); the
+    table's speeds are the design grid.
+
+    Stored as ``[[grid]]`` entries (``speed_kmh`` and a ``weights`` table, any
+    further numbers are the study's record) in a TOML file that a
+    ``kind = "scheduled"`` preset of models/controllers.toml names by
+    ``weight_table`` (:func:`saps.control.controller_presets`); in a
+    :class:`saps.run.Case` it travels flattened, ``{"cz@150": w, ...}``
+    (:meth:`flat`), so that a changed table is a new case.
+    """
+
+    weights: dict
+    source: str = ""
+
+    def __post_init__(self):
+        src = self.source or None
+        table = {}
+        for kmh, w in self.weights.items():
+            if isinstance(kmh, bool) or not isinstance(kmh, (int, float, np.number)) or not (
+                    np.isfinite(kmh) and kmh > 0):
+                raise SapsInputError("a grid speed must be a finite number > 0 km/h", source=src,
+                                     key="speed_kmh", value=kmh, allowed="> 0 km/h")
+            if not isinstance(w, dict) or not w:
+                raise SapsInputError("each grid speed needs a table of weights", source=src,
+                                     key=f"weights at {kmh:g} km/h", value=w,
+                                     allowed="cz, ctheta, q, tz, ttheta")
+            row = {}
+            for name, x in w.items():
+                if name not in WEIGHTS:
+                    raise SapsInputError("unknown weight name", source=src,
+                                         key=f"weights at {kmh:g} km/h", value=name,
+                                         allowed=", ".join(WEIGHTS))
+                row[name] = _finite_weight(src, f"{name} at {kmh:g} km/h", x)
+            if not any(x > 0 for x in row.values()):
+                raise SapsInputError("all weights are 0 (no controller)", source=src,
+                                     key=f"weights at {kmh:g} km/h", value=w)
+            table[float(kmh)] = row
+        if len(table) < 2:
+            raise SapsInputError("a weight table needs at least two grid speeds", source=src,
+                                 key="grid", value=sorted(table), allowed=">= 2 speeds")
+        object.__setattr__(self, "weights", dict(sorted(table.items())))
+
+    @property
+    def speeds_kmh(self) -> tuple:
+        return tuple(self.weights)
+
+    def __call__(self, speed_kmh: float) -> dict:
+        for kmh, w in self.weights.items():
+            if abs(kmh - speed_kmh) <= 1e-9 * kmh:
+                return dict(w)
+        raise SapsInputError("no weights at this speed: the table's speeds are the design grid",
+                             source=self.source or None, key="speed_kmh", value=speed_kmh,
+                             allowed=", ".join(f"{v:g}" for v in self.weights))
+
+    def flat(self) -> dict:
+        """``{"cz@150": w, ...}``: the table as LQG weights of a case."""
+        return {f"{name}{TABLE_SEP}{kmh:g}": w for kmh, row in self.weights.items()
+                for name, w in row.items()}
+
+    @classmethod
+    def from_flat(cls, weights: dict) -> "WeightTable | None":
+        """The table of flattened weights (:meth:`flat`), ``None`` for plain weights;
+        a mix of both is refused."""
+        keyed = [k for k in weights if TABLE_SEP in k]
+        if not keyed:
+            return None
+        if len(keyed) != len(weights):
+            raise SapsInputError("weights are either per grid speed (NAME@KMH) or plain, not both",
+                                 key="weights", value=sorted(weights))
+        table: dict = {}
+        for k, w in weights.items():
+            name, _, kmh = k.partition(TABLE_SEP)
+            try:
+                v = float(kmh)
+            except ValueError:
+                raise SapsInputError("a per-speed weight is NAME@KMH", key="weights", value=k,
+                                     allowed="e.g. cz@150") from None
+            table.setdefault(v, {})[name] = w
+        return cls(table)
+
+    @classmethod
+    def load(cls, path) -> "WeightTable":
+        """Read and validate a weight table file (class docstring)."""
+        import tomllib
+        from pathlib import Path
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except FileNotFoundError:
+            raise SapsInputError("weight table file not found", source=str(path)) from None
+        except tomllib.TOMLDecodeError as exc:
+            raise SapsInputError(f"not a valid TOML file: {exc}", source=str(path)) from None
+        grid = data.get("grid")
+        if not isinstance(grid, list) or not all(isinstance(g, dict) for g in grid):
+            raise SapsInputError("a weight table has [[grid]] entries", source=str(path),
+                                 key="grid", value=grid, allowed="[[grid]] speed_kmh, weights")
+        table = {}
+        for g in grid:
+            kmh = g.get("speed_kmh")
+            if kmh in table:
+                raise SapsInputError("grid speed given twice", source=str(path),
+                                     key="speed_kmh", value=kmh, allowed="each speed once")
+            table[kmh] = g.get("weights")
+        return cls(table, source=str(path))
+
+
+def split_weights(weights: dict):
+    """``(weights, table)`` of a scheduled controller's LQG weights: plain
+    weights and ``None``, or the table (:meth:`WeightTable.from_flat`) and its
+    weights at the grid speed nearest the reference speed (230 km/h)."""
+    table = WeightTable.from_flat(weights)
+    if table is None:
+        return dict(weights), None
+    ref = min(table.speeds_kmh, key=lambda v: abs(v - REFERENCE_SPEED * 3.6))
+    return table(ref), table
+
+
+def tune_at_speed(params: VehicleParams, speed_kmh: float, *, model: str = "detailed-linear",
+                  design_model: str = "coupling", seeds=(2,), duration: float = 30.0,
+                  passes: int = 1, start: dict | None = None, candidates=(),
+                  yaw: bool = True, kalman: bool = True) -> dict:
+    """Tune the LQG weights of a schedule's grid design at one speed by the
+    paper's coordinate descent (:meth:`saps.tune.Tuner._descent` over the Q2
+    structure cz, ctheta, q, tz, ttheta; objective of :mod:`saps.tune`: mean
+    of the front and centre N_MVz ratios to passive, peak force <= 5 kN).
+
+    Each trial is the grid design :func:`design_at_speed` (yaw equivalents at
+    v / L_slab, Kalman at v) run on the plant ``model`` at that speed; the
+    plant's vehicle is ``params`` as it is.  The descent starts from
+    ``start`` (default: the paper's Q2); each of ``candidates`` (weight sets,
+    e.g. the fixed tuned preset) that costs less than its result is refined
+    too (the Tuner's step 3) and the best result is kept.
+
+    Returns ``{"speed_kmh", "weights", "result", "start", "candidates", "steps"}``.
+    """
+    from .control import PAPER_PRESETS
+    from .tune import STRUCTURES, Tuner, TuneSettings
+    v = speed_kmh / 3.6
+    settings = TuneSettings(preset="Q2", model=model, design_model=design_model, speed=v,
+                            design_speed=v, seeds=tuple(seeds), duration=duration, passes=passes)
+    designs: dict = {}
+
+    class _GridTuner(Tuner):
+        def _design(self, weights):
+            key = tuple(sorted(weights.items()))
+            if key not in designs:
+                designs[key] = design_at_speed(self.params, dict(weights), speed_kmh,
+                                               design_model=self.design_model, yaw=yaw,
+                                               kalman=kalman, name=f"tune@{speed_kmh:g}")
+            return designs[key]
+
+    tuner = _GridTuner(params, settings)
+    names = STRUCTURES["Q2"]
+    start = dict(PAPER_PRESETS["Q2"] if start is None else start)
+    at_start = tuner.evaluate(start, "start").to_json()
+    weights, best = tuner._descent(start, names, "from the start")
+    first = best.to_json()
+    tried = []
+    for i, cand in enumerate(candidates):
+        ev = tuner.evaluate(dict(cand), f"candidate {i + 1}")
+        tried.append(ev.to_json())
+        if ev.cost < best.cost - 1e-4:
+            w2, b2 = tuner._descent(dict(cand), names, f"from candidate {i + 1}")
+            if b2.cost < best.cost:
+                weights, best = w2, b2
+    return {"speed_kmh": float(speed_kmh), "weights": dict(sorted(weights.items())),
+            "result": best.to_json(), "start": {"weights": start, **at_start, "descent": first},
+            "candidates": tried, "steps": tuner.log,
+            "settings": {"model": model, "design_model": tuner.design_model,
+                         "seeds": list(seeds), "duration_s": duration, "passes": passes}}
 
 
 def ramp_windows(result, window: float = 5.0, positions=("front", "centre", "rear")) -> dict:

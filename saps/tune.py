@@ -116,8 +116,14 @@ class Tuner:
         """Where a tuned value restarts from once it was dropped (the paper's Q2)."""
         return PAPER_PRESETS["Q2"][name]
 
+    def _design(self, weights: dict):
+        """The trial's controller (raises ControllerDesignError); subclasses
+        that design outside the registry override it (:func:`saps.schedule.tune_at_speed`)."""
+        return design_controller(self._case(self.settings.seeds[0], weights), self.params)
+
     def _simulate(self, seed, weights=None):
-        return simulate_case(self._case(seed, weights), self.params)[0]
+        ctrl = None if weights is None else self._design(weights)
+        return simulate_case(self._case(seed, weights), self.params, controller=ctrl)[0]
 
     def passive(self, seed):
         if seed not in self._passive:
@@ -141,7 +147,7 @@ class Tuner:
         if not weights:
             return Evaluation({}, 1.0, 1.0, 1.0, 0.0, True, "passive")
         try:
-            design_controller(self._case(s.seeds[0], weights), self.params)
+            self._design(weights)
         except ControllerDesignError as exc:
             return Evaluation(weights, np.inf, np.nan, np.nan, np.nan, False, str(exc))
         rf, rc, peak = [], [], 0.0

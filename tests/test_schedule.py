@@ -192,3 +192,110 @@ def test_constant_speed_run_uses_the_design_at_that_speed(p, sched):
     with pytest.raises(SapsInputError, match="needs the running speed"):
         from saps.controllers import step_controller
         step_controller(sched, p, H)
+
+
+# ------------------------------------------------------------------ weights per grid speed
+TABLE = {170.0: {"cz": 1e7, "ctheta": 1e6, "q": 2e5, "tz": 1e7, "ttheta": 1e7},
+         230.0: {"ctheta": 1.6e5, "q": 6.3e4, "tz": 1e7, "ttheta": 1e7},
+         290.0: {"cz": 3e6, "ctheta": 5e5, "q": 1e5, "tz": 3e6, "ttheta": 1e7}}
+
+
+def table_file(path, table=TABLE):
+    lines = []
+    for kmh, w in table.items():
+        lines += ["[[grid]]", f"speed_kmh = {kmh:g}", "ratio_front = 0.5", "[grid.weights]"]
+        lines += [f"{k} = {v:g}" for k, v in w.items()] + [""]
+    path.write_text("\n".join(lines))
+    return path
+
+
+@pytest.fixture(scope="module")
+def wsched(p):
+    from saps.schedule import WeightTable
+    return design_scheduled(p, TABLE[230.0], weights_at=WeightTable(TABLE), name="w-scheduled")
+
+
+def test_weight_scheduled_design_is_each_speeds_own_lqg(p, wsched):
+    """Second derivation: at a grid speed the weight-scheduled controller is the
+    LQG designed with that speed's weights on the vehicle whose yaw equivalent
+    is taken at f = v / L_slab (Eq. 4), Kalman at v; in between, the blend of
+    the two neighbours' matrices; the table's speeds are the design grid."""
+    from saps.params import with_changes
+    np.testing.assert_allclose(wsched.speeds * 3.6, sorted(TABLE), rtol=1e-12)
+    own = {}
+    for kmh, w in TABLE.items():
+        v = kmh / 3.6
+        pv = with_changes(p, **{"yaw_damper.equivalent_frequency": v / p.track.slab_length})
+        own[kmh] = DiscreteLQG(design_lqg(pv, w, speed=v), H).as_linear()
+        c = wsched.controller_at(v)
+        for a, b in ((c.Ac, own[kmh].Ac), (c.Bc, own[kmh].Bc), (c.Cc, own[kmh].Cc),
+                     (c.Dc, own[kmh].Dc)):
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * np.abs(b).max())
+    # the weights differ, so the designs do (not one design repeated)
+    assert np.abs(own[230.0].Cc - own[290.0].Cc).max() > 1e-3 * np.abs(own[230.0].Cc).max()
+    mid = wsched.controller_at(245 / 3.6)
+    np.testing.assert_allclose(mid.Dc, 0.75 * own[230.0].Dc + 0.25 * own[290.0].Dc, rtol=1e-12,
+                               atol=1e-12 * np.abs(own[230.0].Dc).max())
+    c = wsched.checks[H]
+    assert set(c["grid"]) == set(TABLE) and c["dense_max_radius"] < 1
+    assert wsched.summary()["schedule"]["weights_kmh"]["290"] == TABLE[290.0]
+
+
+def test_weight_table_is_read_validated_and_travels_in_the_case(tmp_path, monkeypatch, capsys):
+    import saps.control as ctl
+    from saps.cli import main
+    from saps.run import Case
+    from saps.schedule import WeightTable
+    t = WeightTable.load(table_file(tmp_path / "w.toml"))
+    assert t.speeds_kmh == (170.0, 230.0, 290.0) and t(230) == TABLE[230.0]
+    with pytest.raises(SapsInputError, match="no weights at this speed"):
+        t(200.0)                                   # no weight interpolation
+    assert WeightTable.from_flat(t.flat()) == WeightTable(TABLE)
+    # a scheduled preset naming the table: resolved to the flattened table
+    f = tmp_path / "controllers.toml"
+    f.write_text('[preset."X-sched"]\nkind = "scheduled"\ncommand = "test"\n'
+                 'weight_table = "w.toml"\n')
+    monkeypatch.setattr(ctl, "TUNED_FILE", f)
+    spec = resolve("X-sched")
+    assert spec.kind == "scheduled" and spec.parameters == t.flat()
+    case = Case(controller="X-sched").resolved().check()
+    assert dict(case.weights)["q@230"] == 6.3e4
+    other = Case(controller="X-sched", weights={**t.flat(), "q@230": 7e4}).check()
+    assert other.to_dict() != case.to_dict()        # a changed table is a new case
+    store_text = f.read_text()
+    ctl.store_preset("X-sched", ctl.controller_presets(f)["X-sched"], f)   # round trip
+    assert ctl.controller_presets(f)["X-sched"]["parameters"] == t.flat()
+    assert "cz@" not in f.read_text() and store_text.count("weight_table") == 1
+    bad = {
+        "unknown weight name": {**TABLE, 230.0: {"cz": 1.0, "qq": 2.0}},
+        "finite number >= 0": {**TABLE, 230.0: {"cz": -1.0}},
+        "all weights are 0": {**TABLE, 230.0: {"cz": 0.0}},
+        "at least two grid speeds": {230.0: TABLE[230.0]},
+        r"grid speed must be .* > 0": {**TABLE, -5.0: TABLE[230.0]},
+    }
+    for msg, table in bad.items():
+        table_file(tmp_path / "w.toml", table)
+        with pytest.raises(SapsInputError, match=msg) as err:
+            resolve("X-sched")
+        assert str(tmp_path / "w.toml") in str(err.value)
+    (tmp_path / "w.toml").write_text(table_file(tmp_path / "w2.toml").read_text()
+                                     + "[[grid]]\nspeed_kmh = 230\n[grid.weights]\ncz = 1\n")
+    with pytest.raises(SapsInputError, match="given twice"):
+        resolve("X-sched")
+    (tmp_path / "w.toml").write_text("[[grid]\n")
+    with pytest.raises(SapsInputError, match="not a valid TOML"):
+        resolve("X-sched")
+    (tmp_path / "w.toml").unlink()
+    with pytest.raises(SapsInputError, match="not found"):
+        resolve("X-sched")
+    for bad_key in ("cz@fast", "qq@230"):
+        with pytest.raises(SapsInputError):
+            Case(controller="X-sched", weights={**t.flat(), bad_key: 1.0}).check()
+    with pytest.raises(SapsInputError, match="not both"):
+        Case(controller="X-sched", weights={**t.flat(), "cz": 1.0}).check()
+    # the CLI: one message naming the file, exit 2
+    table_file(tmp_path / "w.toml", {**TABLE, 230.0: {"cz": float("nan")}})
+    assert main(["run", "--model", "coupling", "--controller", "X-sched",
+                 "--speed", "230", "--duration", "10"]) == 2
+    err = capsys.readouterr().err
+    assert "w.toml" in err and "cz at 230 km/h" in err and "Traceback" not in err
