@@ -763,8 +763,8 @@ def simulate_case(case: Case, params, controller=None) -> tuple[Result, object]:
     on ``params`` (or ``controller``, a design made by the caller, is used:
     a study designing outside the registry, e.g. one grid speed of a
     schedule, :func:`saps.schedule.tune_at_speed`), the plant looked up and
-    run on :meth:`Case.plant_vehicle` (``params`` changed by the uncertainty knobs of the case), and the result
-    checked for NaN and inf.
+    run on :meth:`Case.plant_vehicle` (``params`` changed by the uncertainty
+    knobs of the case), and the result checked for NaN and inf.
     A plant hands :meth:`Case.controller_options` (MR command law, faults,
     fallback, off-state) to :class:`saps.damper.SAPSController`; the case
     itself goes into ``result.meta["case"]`` (the run JSON records it).
