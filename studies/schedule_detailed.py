@@ -17,7 +17,8 @@ studies/ramp_detailed.py, which reruns the steady runs itself): the issue
 allows no window above +10 % of the steady N_MVz.
 
 Each run is stored in ``--out`` (JSON, rewritten atomically after each run;
-a rerun skips the runs already there).
+a rerun skips the runs already there); two invocations with different
+``--out`` can share the work (``--no-passive``, ``--merge`` for the table).
 
 Run:  .venv/bin/python studies/schedule_detailed.py
       [--controllers Q2,Q2-tuned,Q2-scheduled,Q2-scheduled-tuned]
@@ -42,7 +43,7 @@ POSITIONS = ("front", "centre")
 def run_all(names, speeds, out: Path, seed: int, duration: float) -> dict:
     record = json.loads(out.read_text()) if out.exists() else {}
     p = load_vehicle()
-    for name in ("passive", *names):
+    for name in names:
         for kmh in speeds:
             case = Case(model="detailed", controller=name, speed_kmh=float(kmh),
                         duration=duration, seed=seed).resolved()
@@ -103,13 +104,20 @@ def main():
     ap.add_argument("--out", default="results/schedule_detailed.json")
     ap.add_argument("--ramp", default=None, help="V0:V1:T, e.g. 150:350:60")
     ap.add_argument("--ramp-controllers", default="Q2-scheduled-tuned")
+    ap.add_argument("--no-passive", action="store_true",
+                    help="do not run passive (take it from --merge)")
+    ap.add_argument("--merge", default="", help="result files of other invocations (comma list), "
+                    "read for the table")
     ap.add_argument("--table-only", action="store_true", help="print from --out, run nothing")
     args = ap.parse_args()
     names = args.controllers.split(",")
     speeds = [float(v) for v in args.speeds.split(",")]
     out = Path(args.out)
+    runs = names if args.no_passive else ["passive", *names]
     record = (json.loads(out.read_text()) if args.table_only
-              else run_all(names, speeds, out, args.seed, args.duration))
+              else run_all(runs, speeds, out, args.seed, args.duration))
+    for f in filter(None, args.merge.split(",")):       # runs of other invocations, for the table
+        record = {**json.loads(Path(f).read_text()), **record}
     print("\n| km/h | passive N_MVz f/c | " + " | ".join(names) + " |")
     print("|---|---|" + "---|" * len(names))
     for kmh in speeds:

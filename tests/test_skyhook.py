@@ -172,6 +172,10 @@ def test_presets_of_other_kinds_round_trip(tmp_path):
     from saps.control import TUNED_FILE
     f = tmp_path / "controllers.toml"
     f.write_text(TUNED_FILE.read_text())
+    for e in controller_presets().values():          # the weight tables beside it
+        if "weight_table" in e:
+            (tmp_path / e["weight_table"]).write_text((TUNED_FILE.parent / e["weight_table"])
+                                                      .read_text())
     before = tuned_presets(f)
     store_preset("skyhook-test", {"kind": "skyhook", "parameters": {"c_z": 1.1e5, "c_theta": 2e6,
                                                                       "corner_hz": 1.0},
