@@ -14,7 +14,10 @@ issue's test of ``--scheduled`` against ``--fixed``: no worse at any speed
 windows and compared with the steady runs above at 150:350:20 km/h
 (:func:`saps.schedule.ramp_transient_ratio`, the method of
 studies/ramp_detailed.py, which reruns the steady runs itself): the issue
-allows no window above +10 % of the steady N_MVz.
+allows no window above +10 % of the steady N_MVz.  ``--ramp-steady all``
+takes every speed run as a reference (the resonances 157, 173, 212, 230
+too: a window passing 157 km/h is then not compared with a line between
+150 and 170 km/h that misses the resonance).
 
 Each run is stored in ``--out`` (JSON, rewritten atomically after each run;
 a rerun skips the runs already there); two invocations with different
@@ -64,12 +67,11 @@ def run_all(names, speeds, out: Path, seed: int, duration: float) -> dict:
     return record
 
 
-def ramp(record, names, profile: str, out: Path, seed: int):
+def ramp(record, names, profile: str, out: Path, seed: int, steady_kmh):
     """Ramp runs and their largest window / steady ratio (module docstring)."""
     from saps.schedule import ramp_transient_ratio, ramp_windows
     p = load_vehicle()
     v0, _, T = (float(x) for x in profile.split(":")[:3])
-    steady_kmh = list(range(150, 351, 20))
     for name in names:
         key = f"ramp {name} {profile}"
         if key not in record:
@@ -104,6 +106,9 @@ def main():
     ap.add_argument("--out", default="results/schedule_detailed.json")
     ap.add_argument("--ramp", default=None, help="V0:V1:T, e.g. 150:350:60")
     ap.add_argument("--ramp-controllers", default="Q2-scheduled-tuned")
+    ap.add_argument("--ramp-steady", choices=("grid", "all"), default="grid",
+                    help="steady references of the ramp: 150:350:20 (grid, as "
+                         "studies/ramp_detailed.py) or every speed run (all: with the resonances)")
     ap.add_argument("--no-passive", action="store_true",
                     help="do not run passive (take it from --merge)")
     ap.add_argument("--merge", default="", help="result files of other invocations (comma list), "
@@ -126,7 +131,8 @@ def main():
             "/".join(f"{change(record, n, kmh, pos):+.0f}" for pos in POSITIONS)
             for n in names) + " |")
     if args.ramp:
-        ramp(record, args.ramp_controllers.split(","), args.ramp, out, args.seed)
+        steady = list(range(150, 351, 20)) if args.ramp_steady == "grid" else speeds
+        ramp(record, args.ramp_controllers.split(","), args.ramp, out, args.seed, steady)
     s, f = args.scheduled, args.fixed
     if s in names and f in names:
         worse = [(kmh, pos) for kmh in speeds for pos in POSITIONS

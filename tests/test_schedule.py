@@ -299,3 +299,39 @@ def test_weight_table_is_read_validated_and_travels_in_the_case(tmp_path, monkey
                  "--speed", "230", "--duration", "10"]) == 2
     err = capsys.readouterr().err
     assert "w.toml" in err and "cz at 230 km/h" in err and "Traceback" not in err
+
+
+def test_tune_at_speed_tunes_the_grid_design_at_that_speed(p, monkeypatch):
+    """The trials of tune_at_speed are the schedule's grid designs at that speed
+    (checked against design_lqg on the vehicle with its yaw equivalent at
+    v / L_slab, Kalman at v), run at that speed; on a landscape known in
+    advance (cost 0.3 for the paper's Q2 without cz, 0.5 for any other
+    controller, 1 for passive) the descent from the paper's Q2 finds it."""
+    import saps.tune as tune
+    from saps.params import with_changes
+    from saps.schedule import tune_at_speed
+    kmh, v = 290.0, 290.0 / 3.6
+    target = {k: w for k, w in PAPER_PRESETS["Q2"].items() if k != "cz"}
+    pv = with_changes(p, **{"yaw_damper.equivalent_frequency": v / p.track.slab_length})
+    seen = []
+
+    def fake_simulate(case, params, controller=None):
+        assert case.speed_kmh == kmh and params is p
+        if controller is not None:
+            if not seen:
+                ref = design_lqg(pv, controller.weights, speed=v)
+                np.testing.assert_allclose(controller.K, ref.K, rtol=1e-10)
+                np.testing.assert_allclose(controller.Kf, ref.Kf, rtol=1e-10)
+            seen.append(dict(controller.weights))
+        return controller, None
+
+    def fake_evaluate(res):
+        cost = 1.0 if res is None else 0.3 if res.weights == target else 0.5
+        return {"nmvz": {"front": cost, "centre": cost}}
+
+    monkeypatch.setattr(tune, "simulate_case", fake_simulate)
+    monkeypatch.setattr(tune, "evaluate", fake_evaluate)
+    monkeypatch.setattr(tune, "damper_statistics", lambda res, params: {"max_force_overall_n": 1e3})
+    r = tune_at_speed(p, kmh, model="coupling", seeds=(1,), duration=5.0)
+    assert r["weights"] == target and r["result"]["cost"] == pytest.approx(0.3)
+    assert r["start"]["cost"] == pytest.approx(0.5) and seen[0] == PAPER_PRESETS["Q2"]
