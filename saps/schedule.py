@@ -185,12 +185,13 @@ class ScheduledLQG:
 
     def summary(self) -> dict:
         c = self.checks.get(self.h) or self.check()
+        table = self.weights_at if isinstance(self.weights_at, WeightTable) else None
+        per_speed = {} if table is None else {
+            "weights_kmh": {f"{kmh:g}": w for kmh, w in table.weights.items()}}
         return {"controller": self.name, "kind": self.kind, "design_model": self.design_model,
                 "weights": self.weights, "R": self.r_weight,
                 "schedule": {**self.schedule, "speeds_kmh": [float(v * 3.6) for v in self.speeds],
-                             "weights_scheduled": self.weights_at is not None,
-                             **({"weights_kmh": {f"{k:g}": w for k, w in self.weights_at.weights.items()}}
-                                if isinstance(self.weights_at, WeightTable) else {})},
+                             "weights_scheduled": self.weights_at is not None, **per_speed},
                 "stability": {"grid_max_radius": max(c["grid"].values()),
                               "dense_max_radius": c["dense_max_radius"],
                               "dense_max_at_kmh": c["dense_max_at_kmh"],

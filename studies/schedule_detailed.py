@@ -92,7 +92,8 @@ def ramp(record, names, profile: str, out: Path, seed: int, steady_kmh):
 
 def change(record, name, kmh, pos):
     """N_MVz change against passive [%]."""
-    return 100 * (record[f"{name}@{kmh:g}"]["nmvz"][pos] / record[f"passive@{kmh:g}"]["nmvz"][pos] - 1)
+    nm = lambda n: record[f"{n}@{kmh:g}"]["nmvz"][pos]      # noqa: E731
+    return 100 * (nm(name) / nm("passive") - 1)
 
 
 def main():
@@ -135,8 +136,9 @@ def main():
         ramp(record, args.ramp_controllers.split(","), args.ramp, out, args.seed, steady)
     s, f = args.scheduled, args.fixed
     if s in names and f in names:
+        nm = lambda n, kmh, pos: record[f"{n}@{kmh:g}"]["nmvz"][pos]      # noqa: E731
         worse = [(kmh, pos) for kmh in speeds for pos in POSITIONS
-                 if record[f"{s}@{kmh:g}"]["nmvz"][pos] > 1.02 * record[f"{f}@{kmh:g}"]["nmvz"][pos]]
+                 if nm(s, kmh, pos) > 1.02 * nm(f, kmh, pos)]
         better = [kmh for kmh in speeds if any(
             change(record, f, kmh, pos) - change(record, s, kmh, pos) >= 5 for pos in POSITIONS)]
         gains = {f"{kmh:g}": [round(change(record, f, kmh, pos) - change(record, s, kmh, pos), 1)

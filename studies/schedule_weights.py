@@ -105,7 +105,8 @@ def main():
         if missing:
             raise SystemExit(f"--write needs every grid speed; missing: {missing}")
         command = (f"python studies/schedule_weights.py --model {args.model} --seeds {args.seeds} "
-                   f"--duration {args.duration:g} --passes {args.passes} --name {args.name} --write")
+                   f"--duration {args.duration:g} --passes {args.passes} --name {args.name} "
+                   "--write")
         fname = args.name.lower().replace("-", "_") + ".toml"
         path = TUNED_FILE.parent / fname
         atomic_write_text(path, table_text(args.name, command, results, settings))
