@@ -12,8 +12,9 @@ explicitly.  The generalised plant ``P`` (all blocks continuous)::
      w_t (8) ┼── S_w ──────── W (track) ──────►│ 7-DOF-Coupling plant │── Yt (Eq. 18) ─► Wp(s) ─► z_p = k Wp Q^½ Yt (7)
              │                                 │ X' = A X + B u_a + G W│
              │                                 └──────────────────────┘── Ys - Ds u_a ──(+)──► y (7, to K)
-     w_n (7) ┼── sigma sqrt(h) ─────────────────────────────────────────────────────────┘
-             └─────────────────────────────────────────────────────────────► z_u = k R^½ u (4)
+     w_n (7) ┼── sigma sqrt(h) ─────────────────────────────────────────────────────────┤
+     w_m (7) ┼── W_m(s) (model error above f_r) ────────────────────────────────────────┘
+             └─────────────────────────────────────────────────────────────► z_u = k R^½ W_u(s) u (4)
 
 * Plant: :func:`saps.reduced.build_reduced` with SAPS fitted, at the
   centre of the mass range (half the payload) and the vehicle file's yaw
@@ -24,9 +25,39 @@ explicitly.  The generalised plant ``P`` (all blocks continuous)::
   ``ω0 = 2π sqrt(8·16) Hz`` (11.3 Hz), ``ζ_d = (16 - 8)/(2·11.3)`` (its
   -3 dB band is 8-16 Hz), peak ``ζ_n/ζ_d`` (default 10, unit gain far from
   the band): the emphasis on 8-16 Hz.  ``z_u = k R^½ W_u(s) u`` with R of
-  Eq. 19 and ``W_u = (s + w_a)/(s + w_a/100)``, ``w_a = 2π 0.5 Hz``: a
-  semi-active damper gives no static force, so quasi-static demands are
-  weighted 100 times more.  The performance gain ``k`` is given (the tuned
+  Eq. 19 and the effort weight
+
+  .. math::
+
+     W_u(s) = \frac{s + w_a}{s + w_a/g_0}\;
+              g_r \frac{s^2 + \sqrt2\,ω_r s + ω_r^2}{s^2 + \sqrt2\,ω_h s + ω_h^2},
+     \qquad ω_h = ω_r \sqrt{g_r},
+
+  ``w_a = 2π 0.5 Hz``, ``g_0 = 100``: a semi-active damper gives no static
+  force, so quasi-static demands are weighted 100 times more.  The second
+  factor is the high-frequency roll-off ``W_r`` (:func:`rolloff_weight`),
+  ``|W_r(jω)| = sqrt((1 + (ω/ω_r)⁴) / (1 + (ω/ω_h)⁴))``: 1 below the corner
+  ``f_r = ω_r/2π`` (default 16 Hz), rising as ω² above it to ``g_r``
+  (default 100; ``g_r = 1``: no roll-off).  Above 16 Hz the 7-DOF-Coupling
+  design model is wrong (the detailed plant's second car-body bending at
+  18 Hz, converter and wheelset modes, none of which it has; its highest
+  mode is 11.9 Hz) and the semi-active damper can only clip, so effort there
+  is made expensive.
+* Model error above the corner: ``y += W_m(s) w_m`` with the Butterworth
+  high-pass ``W_m(s) = e s²/(s² + √2 ω_r s + ω_r²)``
+  (:func:`model_error_weight`, ``|W_m| = e (ω/ω_r)²/sqrt(1 + (ω/ω_r)⁴)``,
+  ``e`` = ``model_error``, 0.1 m/s² in the tuned preset, a third of the
+  16-40 Hz bogie acceleration the design model itself gives at 230 km/h):
+  the accelerometers are told to carry, above ``f_r``, content the design
+  model does not explain.  The
+  channel ``w_m -> z_u`` is ``k R^½ W_u K S W_m``: the controller's gain
+  from the sensors to the forces is what pays for it, so it falls off above
+  ``f_r`` (tested: its largest gain at 25-60 Hz is below the 11.3 Hz one;
+  without the two weights it grows with frequency, to 2.2 x at 40 Hz).  The
+  effort roll-off alone does not do it: on the design model little force
+  above 16 Hz comes out of the loop, whatever the controller's gain there,
+  so the synthesis has nothing to trade (measured, docs/control.md).
+* The performance gain ``k`` is given (the tuned
   presets), or by default ``gain_margin`` (0.3) x the largest ``k`` for which
   a controller with ``||T_zw||∞ < 1`` exists.
 * Disturbances: track ``W = S_w w_t`` with ``S_w`` from the Kalman noise
@@ -66,7 +97,7 @@ is checked at every corner and midpoint of the box, tare/half/full x yaw
 K_ed, C_ed x {0.5, 1, 1.5} x T_r {5, 10, 20, 30} ms, and an unstable case
 refuses the design (:meth:`HinfDesign.check`).
 
-The synthesised controller (order = that of ``P``, 40) is reduced by
+The synthesised controller (order = that of ``P``, 62) is reduced by
 balanced truncation to the smallest order whose ``||T_zw||∞`` on ``P`` is
 within 5 % of the full controller's and which passes the checks; it is
 discretised by Tustin's rule at the controller period and runs in
@@ -97,6 +128,9 @@ LAG_RANGE = (0.005, 0.030)    # s, T_r of the semi-active dampers in service
 PAYLOAD_RANGE = (0.0, 1.0)    # share of the [payload] section
 YAW_UNCERTAINTY = 0.5         # +-50 % on K_ed and C_ed
 MASS_COORDS = (0, 1, 6)       # Zc, thc, q: where the payload adds mass
+ROLLOFF_HZ = 16.0             # effort roll-off corner: top of the band, limit of the design model
+ROLLOFF_GAIN = 100.0          # its high-frequency gain (40 dB)
+MODEL_ERROR = 0.1             # m/s2, design-model error seen by the accelerometers above it
 
 
 @dataclass(frozen=True)
@@ -234,6 +268,52 @@ def lag_weight(nominal: float, lag_range=LAG_RANGE, n_freq: int = 400):
     return c * max(1.0, float((err / cover).max()) * 1.01), tau
 
 
+def rolloff_weight(corner_hz: float, gain: float):
+    """The high-frequency factor of the effort weight (module docstring),
+    ``W_r(s) = g (s² + √2 ω_r s + ω_r²)/(s² + √2 ω_h s + ω_h²)``, ``ω_h = ω_r √g``:
+    ``|W_r(jω)| = sqrt((1 + (ω/ω_r)⁴)/(1 + (ω/ω_h)⁴))`` (two Butterworth
+    polynomials), 1 at DC and ``g`` at high frequency.  Returns the state space
+    ``(A, b, c, d)`` of one channel (controllable canonical form)."""
+    wr = 2 * np.pi * corner_hz
+    wh = wr * np.sqrt(gain)
+    A = np.array([[0.0, 1.0], [-wh**2, -np.sqrt(2) * wh]])
+    c = gain * np.array([wr**2 - wh**2, np.sqrt(2) * (wr - wh)])
+    return A, np.array([0.0, 1.0]), c, float(gain)
+
+
+def model_error_weight(corner_hz: float, level: float):
+    """The model error above the corner as the accelerometers see it (module
+    docstring): ``W_m(s) = e s²/(s² + √2 ω_r s + ω_r²)``, a second-order
+    Butterworth high-pass, ``|W_m(jω)| = e (ω/ω_r)² / sqrt(1 + (ω/ω_r)⁴)``:
+    ``e`` [m/s²] far above ``f_r``, ``e/√2`` at it, falling as ω² below.
+    Returns ``(A, b, c, d)`` of one channel."""
+    wr = 2 * np.pi * corner_hz
+    A = np.array([[0.0, 1.0], [-wr**2, -np.sqrt(2) * wr]])
+    return A, np.array([0.0, 1.0]), -level * np.array([wr**2, np.sqrt(2) * wr]), float(level)
+
+
+def _check_rolloff(corner_hz, gain, h, model_error=0.0):
+    """Valid roll-off: corner > 0 Hz, gain >= 1, and the weight's upper corner
+    ``f_r √g`` below the controller's Nyquist frequency (a weight acting where
+    the sampled controller cannot has no meaning); model error >= 0."""
+    if not (np.isfinite(model_error) and model_error >= 0):
+        raise SapsInputError("the model-error level must be >= 0 m/s2 (0 = none)",
+                             key="model_error", value=model_error, allowed=">= 0 m/s2, e.g. 0.1")
+    nyquist = 0.5 / h
+    if not (np.isfinite(corner_hz) and corner_hz > 0):
+        raise SapsInputError("the effort roll-off corner must be a frequency > 0 Hz",
+                             key="rolloff_hz", value=corner_hz, allowed="> 0 Hz, e.g. 16")
+    if not (np.isfinite(gain) and gain >= 1):
+        raise SapsInputError("the effort roll-off gain must be >= 1 (1 = no roll-off)",
+                             key="rolloff_gain", value=gain, allowed=">= 1, e.g. 100")
+    if corner_hz * np.sqrt(gain) >= nyquist:
+        raise SapsInputError(
+            "the effort roll-off must reach its high-frequency gain below the controller's "
+            f"Nyquist frequency ({nyquist:g} Hz): rolloff_hz x sqrt(rolloff_gain) = "
+            f"{corner_hz * np.sqrt(gain):g} Hz", key="rolloff_hz, rolloff_gain",
+            value=(corner_hz, gain), allowed=f"rolloff_hz * sqrt(rolloff_gain) < {nyquist:g}")
+
+
 def _peaking_filter(peak_gain: float, band_hz):
     lo, hi = band_hz
     if not (0 < lo < hi) or not (peak_gain >= 1):
@@ -279,7 +359,9 @@ def generalised_plant(params: VehicleParams, *, performance_gain: float,
                       weights: dict | None = None, peak_gain: float = 10.0,
                       band_hz=BAND_HZ, lag_range=LAG_RANGE, payload_range=PAYLOAD_RANGE,
                       yaw_uncertainty: float = YAW_UNCERTAINTY, parametric_weight: float = 0.0,
-                      effort_corner_hz: float = 0.5, effort_dc_gain: float = 100.0):
+                      effort_corner_hz: float = 0.5, effort_dc_gain: float = 100.0,
+                      rolloff_hz: float = ROLLOFF_HZ, rolloff_gain: float = ROLLOFF_GAIN,
+                      model_error: float = 0.0):
     """Build ``P`` (module docstring); returns ``(P, lft, centre vehicle)``.
 
     ``parametric_weight`` > 0 adds the mass and yaw channels of the LFT to
@@ -288,6 +370,7 @@ def generalised_plant(params: VehicleParams, *, performance_gain: float,
     if not (performance_gain > 0) or not np.isfinite(performance_gain):
         raise SapsInputError("performance gain must be > 0", key="performance_gain",
                              value=performance_gain)
+    _check_rolloff(rolloff_hz, rolloff_gain, h, model_error)
     lft, centre = parametric_lft(params, design_model, payload_range, yaw_uncertainty)
     m = lft.model
     T0 = params.semi_active_damper.time_constant
@@ -300,12 +383,13 @@ def generalised_plant(params: VehicleParams, *, performance_gain: float,
     kp, us = performance_gain, U_SCALE
     npar = len(lft.names) if parametric_weight > 0 else 0
     wp = parametric_weight
-    # states [X 14, u_a 4 (kN), x_T 4, x_u 4, x_p 14]; inputs [w_d, w_T 4, w_t 8, w_n 7 | u 4 (kN)]
-    ix, ia, iT, iU, ip = 0, 14, 18, 22, 26
-    nx = ip + 2 * 7
+    # states [X 14, u_a 4 (kN), x_T 4, x_u 4, x_p 14, x_r 8, x_m 14]
+    # inputs [w_d, w_T 4, w_t 8, w_n 7, w_m 7 | u 4 (kN)]
+    ix, ia, iT, iU, ip, ir, im = 0, 14, 18, 22, 26, 40, 48
+    nx = im + 2 * 7
     wa, wb = 2 * np.pi * effort_corner_hz, 2 * np.pi * effort_corner_hz / effort_dc_gain
-    iD, iL, it, iN = 0, npar, npar + 4, npar + 12
-    nw = npar + 19
+    iD, iL, it, iN, iM = 0, npar, npar + 4, npar + 12, npar + 19
+    nw = npar + 26
     iu = nw
     # outputs [z_d, z_T 4, z_p 7, z_u 4 | y 7]
     jD, jT, jP, jU = 0, npar, npar + 4, npar + 11
@@ -343,20 +427,37 @@ def generalised_plant(params: VehicleParams, *, performance_gain: float,
         D[jD:jD + npar, iD:iD + npar] = wp * wp * lft.Ddd
     C[jT:jT + 4, iT:iT + 4] = -cT / tau**2 * np.eye(4)
     D[jT:jT + 4, iu:iu + 4] = cT / tau * np.eye(4)
-    # z_u = k R^1/2 (s + wa)/(s + wb) u:  x_u' = -wb x_u + u,  z_u = k R^1/2 (u + (wa - wb) x_u)
+    # z_u = k R^1/2 W_r(s) v, v = (s + wa)/(s + wb) u:  x_u' = -wb x_u + u,
+    # v = u + (wa - wb) x_u;  x_r' = Ar x_r + br v,  z_u = k R^1/2 (cr x_r + dr v)
+    Ar, br, cr, dr = rolloff_weight(rolloff_hz, rolloff_gain)
+    ku = kp * np.sqrt(R_WEIGHT) * us
     A[iU:iU + 4, iU:iU + 4] = -wb * np.eye(4)
     B[iU:iU + 4, iu:iu + 4] = np.eye(4)
-    C[jU:jU + 4, iU:iU + 4] = kp * np.sqrt(R_WEIGHT) * us * (wa - wb) * np.eye(4)
-    D[jU:jU + 4, iu:iu + 4] = kp * np.sqrt(R_WEIGHT) * us * np.eye(4)
+    for r in range(4):
+        s = slice(ir + 2 * r, ir + 2 * r + 2)
+        A[s, s] = Ar
+        A[s, iU + r] = br * (wa - wb)
+        B[s, iu + r] = br
+        C[jU + r, s] = ku * cr
+    C[jU:jU + 4, iU:iU + 4] = ku * dr * (wa - wb) * np.eye(4)
+    D[jU:jU + 4, iu:iu + 4] = ku * dr * np.eye(4)
     C[nz:, :14] = m.Cs
     D[nz:, it:it + 8] = m.Hs @ Sw
     D[nz:, iD:iD + npar] = wp * lft.Hd[:, :npar]
     D[nz:, iN:iN + 7] = ns * np.eye(7)
+    # y += W_m(s) w_m: the model error above f_r, seen by the accelerometers
+    Am, bm, cm, dm = model_error_weight(rolloff_hz, model_error)
+    for r in range(7):
+        s = slice(im + 2 * r, im + 2 * r + 2)
+        A[s, s] = Am
+        B[s, iM + r] = bm
+        C[nz + r, s] = cm
+        D[nz + r, iM + r] = dm
     # diagonal state scaling (balancing): the Riccati solutions are then well conditioned
     _, (sca, _) = sl.matrix_balance(A, permute=False, separate=True)
     A, B, C = A * (1 / sca)[:, None] * sca[None, :], B / sca[:, None], C * sca[None, :]
     P = GeneralisedPlant(A, B, C, D, n_w=nw, n_z=nz, channels={
-        "w": {"parametric": npar, "lag": 4, "track": 8, "sensor_noise": 7},
+        "w": {"parametric": npar, "lag": 4, "track": 8, "sensor_noise": 7, "model_error": 7},
         "z": {"parametric": npar, "lag": 4, "performance": 7, "effort": 4},
         "lag_weight": {"c_s": cT, "tau_s": tau, "nominal_s": T0},
         "parametric_names": list(lft.names[:npar])})
@@ -532,7 +633,8 @@ def design_hinf(params: VehicleParams, *, name: str = "hinf", design_model: str 
                 yaw_uncertainty: float = YAW_UNCERTAINTY, parametric_weight: float = 0.0,
                 performance_gain: float = 0.0, gain_margin: float = 0.3,
                 effort_corner_hz: float = 0.5, effort_dc_gain: float = 100.0,
-                order: int = 0) -> HinfDesign:
+                rolloff_hz: float = ROLLOFF_HZ, rolloff_gain: float = ROLLOFF_GAIN,
+                model_error: float = 0.0, order: int = 0) -> HinfDesign:
     """Synthesise, reduce, discretise and check the H-infinity controller.
 
     With ``performance_gain = 0`` (the built-in ``hinf``) the controller is
@@ -564,6 +666,18 @@ def design_hinf(params: VehicleParams, *, name: str = "hinf", design_model: str 
         Low-frequency effort weight ``(s + w_a)/(s + w_a/g)``: a semi-active
         damper gives no static force, so the controller is kept from
         demanding one (and from slow loops that drift).
+    rolloff_hz, rolloff_gain : float
+        High-frequency roll-off of the effort weight, ``W_r`` of the module
+        docstring: corner ``f_r`` [Hz] and high-frequency gain ``g_r``
+        (>= 1; 1 = none); ``f_r sqrt(g_r)`` must lie below the controller's
+        Nyquist frequency.
+    model_error : float
+        ``e`` [m/s²] of the model-error weight ``W_m`` (module docstring),
+        high-pass from ``rolloff_hz``; 0 = none.  The default is 0 because
+        the small-gain design (``performance_gain = 0``, gamma < 1) with it
+        leaves so small a performance gain that it is worse than passive on
+        the reduced plant (measured: 2.20 against 2.04 centre, 230 km/h, 20 s,
+        seed 2); the tuned presets hold :data:`MODEL_ERROR`.
     order : int
         Controller order after balanced truncation; 0 = the smallest whose
         ``||T_zw||∞`` is within 5 % of the full controller's and which passes
@@ -579,7 +693,8 @@ def design_hinf(params: VehicleParams, *, name: str = "hinf", design_model: str 
                 "lag_range": (lag_min_s, lag_max_s), "payload_range": (payload_min, payload_max),
                 "yaw_uncertainty": yaw_uncertainty, "parametric_weight": parametric_weight,
                 "design_speed_kmh": speed * 3.6, "gain_margin": gain_margin,
-                "effort_corner_hz": effort_corner_hz, "effort_dc_gain": effort_dc_gain}
+                "effort_corner_hz": effort_corner_hz, "effort_dc_gain": effort_dc_gain,
+                "rolloff_hz": rolloff_hz, "rolloff_gain": rolloff_gain, "model_error": model_error}
     if not (0 < gain_margin <= 1):
         raise SapsInputError("gain margin must be in (0, 1]", key="gain_margin", value=gain_margin)
     if order < 0 or int(order) != order:
@@ -594,8 +709,10 @@ def design_hinf(params: VehicleParams, *, name: str = "hinf", design_model: str 
             peak_gain=peak_gain, band_hz=(band_low_hz, band_high_hz),
             lag_range=(lag_min_s, lag_max_s), payload_range=(payload_min, payload_max),
             yaw_uncertainty=yaw_uncertainty, parametric_weight=parametric_weight,
-            effort_corner_hz=effort_corner_hz, effort_dc_gain=effort_dc_gain)
+            effort_corner_hz=effort_corner_hz, effort_dc_gain=effort_dc_gain,
+            rolloff_hz=rolloff_hz, rolloff_gain=rolloff_gain, model_error=model_error)
 
+    _check_rolloff(rolloff_hz, rolloff_gain, h, model_error)
     limit = 0.0
     if performance_gain == 0:
         limit = _largest_gain(lambda k: build(k)[0])
@@ -678,6 +795,11 @@ def _balanced_truncation(K, n):
 
 #: what tune_hinf tunes, and where its scans are centred
 TUNED_PARAMETERS = {"performance_gain": 0.01, "peak_gain": 10.0}
+#: what tune_hinf holds fixed (and stores with the result): the high-frequency
+#: weights are a statement about where the design model is valid, not a tuning
+#: knob -- the coupling plant it is tuned on cannot reward them
+HELD_PARAMETERS = {"rolloff_hz": ROLLOFF_HZ, "rolloff_gain": ROLLOFF_GAIN,
+                   "model_error": MODEL_ERROR}
 
 
 def tune_hinf(params: VehicleParams, settings=None, **fixed) -> dict:
@@ -690,5 +812,5 @@ def tune_hinf(params: VehicleParams, settings=None, **fixed) -> dict:
     ``saps tune`` result (kind ``hinf``)."""
     from .tune import TuneSettings, tune_parameters
     settings = TuneSettings(preset="Q1") if settings is None else settings
-    return tune_parameters(params, settings, "hinf", TUNED_PARAMETERS, fixed=fixed,
-                           absent=TUNED_PARAMETERS)
+    return tune_parameters(params, settings, "hinf", TUNED_PARAMETERS,
+                           fixed={**HELD_PARAMETERS, **fixed}, absent=TUNED_PARAMETERS)
