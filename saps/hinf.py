@@ -46,8 +46,9 @@ explicitly.  The generalised plant ``P`` (all blocks continuous)::
 * Model error above the corner: ``y += W_m(s) w_m`` with the Butterworth
   high-pass ``W_m(s) = e s²/(s² + √2 ω_r s + ω_r²)``
   (:func:`model_error_weight`, ``|W_m| = e (ω/ω_r)²/sqrt(1 + (ω/ω_r)⁴)``,
-  ``e`` = ``model_error``, 0.1 m/s² in the tuned preset, a third of the
-  16-40 Hz bogie acceleration the design model itself gives at 230 km/h):
+  ``e`` = ``model_error``, 0.1 m/s² in the tuned preset; for scale, the
+  design model's own bogie accelerations carry 0.36 m/s² RMS in 16-40 Hz at
+  230 km/h, passive):
   the accelerometers are told to carry, above ``f_r``, content the design
   model does not explain.  The
   channel ``w_m -> z_u`` is ``k R^½ W_u K S W_m``: the controller's gain
