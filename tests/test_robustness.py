@@ -29,7 +29,12 @@ def small(tmp_path, **change):
 def test_the_shipped_study():
     s = settings(load_config())
     assert s["plant"] == "detailed-linear" and s["monte_carlo"]["vehicles"] == 100
-    assert s["controllers"][0] == "passive" and len(s["controllers"]) == 8
+    # the controllers: passive, the paper's Q1 and Q2, the tuned presets,
+    # Q2-scheduled, a skyhook and an H-infinity controller
+    ctrls = s["controllers"]
+    assert ctrls[0] == "passive"
+    assert {"Q1", "Q2", "Q1-tuned", "Q2-tuned", "Q2-scheduled"} <= set(ctrls)
+    assert any(c.startswith("skyhook") for c in ctrls) and any(c.startswith("hinf") for c in ctrls)
     cases = study_cases(s)
     assert len(cases) == len(set(cases))
     # the spot checks on the nonlinear plant, the rest on the linear one

@@ -888,8 +888,7 @@ def _fused_closed_loop(dplant: DiscretePlant, W: np.ndarray, law, noise=None):
         dot(_step_pairs(W, c0, c0 + mb), Gext, out=wext)
         if noise is not None:
             wext += noise[c0:c0 + mb] @ Gn0 + noise[c0 + 1:c0 + mb + 1] @ Gn1
-        for k in range(mb):
-            g, b, y, row, nxt, e = rows[k]
+        for g, b, y, row, nxt, e in (rows if mb == block else rows[:mb]):
             absolute(b, out=hi)                         # Eq. 2: y in [-r|v|, r|v|]
             negative(hi, out=lo)
             clip(g, lo, hi, out=y)
