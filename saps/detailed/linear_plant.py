@@ -502,7 +502,6 @@ def linear_plant(params: VehicleParams, speed: float, *, options=None, cache: bo
 
     ``info["cache"]`` says ``"memory"``, ``"disk"`` or ``"built"``.
     """
-    from .vehicle import build_detailed
     if not isinstance(params, VehicleParams):
         raise SapsInputError("params must be a VehicleParams (saps.params.load_vehicle)",
                              key="params", value=type(params).__name__)
@@ -520,6 +519,7 @@ def linear_plant(params: VehicleParams, speed: float, *, options=None, cache: bo
             return plant
         except Exception:          # damaged or foreign file: rebuild and overwrite
             pass
+    from .vehicle import build_detailed        # (the Exudyn model: only to build)
     model = build_detailed(params, speed=V, semi_active=True, options=options)
     plant = _with_info(build_linear_plant(model), cache="built", key=key)
     if cache:
@@ -813,7 +813,7 @@ def _fused_closed_loop(dplant: DiscretePlant, W: np.ndarray, law, noise=None):
     block).  Per step: three array calls for the clip (``|b|``, ``-|b|``,
     the clip) and one product, against the step object's dozen.  The
     records (``u_ref``, ``F_d``, ``f``, the estimate ``E xc_{k+1}``) are
-    computed from the state history afterwards.
+    computed from each block's rows after its loop (no state history is kept).
     """
     plant = dplant.plant
     d = law.dampers
@@ -880,44 +880,49 @@ def _fused_closed_loop(dplant: DiscretePlant, W: np.ndarray, law, noise=None):
     rows = [(H[k, i_g:i_b], H[k, i_b:], H[k, :nf], H[k, :i_g], H[k + 1, i_s:], Wext[k])
             for k in range(block)]
     absolute, negative, clip, dot = np.absolute, np.negative, _clip_ufunc, np.dot
-    hist = np.empty((N + 1, ns))                       # s_k for k = 0..N
-    Y = np.empty((N, nf))
+    Ct, Dut, Dwt, Cvt, Dvwt = plant.C.T, plant.Du.T, plant.Dw.T, Cv.T, Dvw.T
+    out = np.empty((N + 1, plant.C.shape[0]))
+    F, Fd, Uref = np.empty((N, nf)), np.empty((N, nf)), np.empty((N, nu))
+    Xh = np.empty((N, 0 if law.E is None else law.E.shape[0]))
+    f_prev = np.zeros(nf)                              # f_{k-1} at the block's first row
     for c0 in range(0, N, block):
         mb = min(N, c0 + block) - c0
+        c1 = c0 + mb
         wext = Wext[:mb]
-        dot(_step_pairs(W, c0, c0 + mb), Gext, out=wext)
+        dot(_step_pairs(W, c0, c1), Gext, out=wext)
         if noise is not None:
-            wext += noise[c0:c0 + mb] @ Gn0 + noise[c0 + 1:c0 + mb + 1] @ Gn1
+            wext += noise[c0:c1] @ Gn0 + noise[c0 + 1:c1 + 1] @ Gn1
         for g, b, y, row, nxt, e in (rows if mb == block else rows[:mb]):
             absolute(b, out=hi)                         # Eq. 2: y in [-r|v|, r|v|]
             negative(hi, out=lo)
             clip(g, lo, hi, out=y)
             dot(G, row, out=nxt)
             nxt += e
-        hist[c0:c0 + mb] = H[:mb, i_s:i_g]
-        Y[c0:c0 + mb] = H[:mb, :nf]
-        H[0] = H[mb]
-        if not np.isfinite(H[0]).all():
-            bad = ~np.isfinite(hist[c0:c0 + mb]).all(axis=1)
-            k = c0 + (int(np.argmax(bad)) if bad.any() else mb)
+        if not np.isfinite(H[mb]).all():
+            bad = ~np.isfinite(H[:mb + 1]).all(axis=1)
             raise SimulationError("linear plant: the closed-loop state became NaN or infinite",
-                                  time=k * dplant.h)
-    hist[N] = H[0, i_s:i_g]
-    # the records from the state history
-    X, Fa = hist[:, ix:ic], hist[:, ia:ih]
-    Vk = X[:N] @ Cv.T + W[:N] @ Dvw.T                  # v_k
-    Fd = Y + c * Vk                                    # F_d,k (Eq. 2)
-    F = (1 - m) * Fd + m * Fa[:N]                      # f_k, held over step k
-    Fp = np.vstack([np.zeros((1, nf)), F])             # f_{k-1}, k = 0..N
-    out = X @ plant.C.T + Fp @ plant.Du.T + W @ plant.Dw.T
-    ys = out[:N, so]
-    if noise is not None:
-        ys = ys + noise[:N]
-    Uref = hist[:N, ic:ia] @ law.Cc.T + ys @ Dcy.T + (Fp[:N] @ S.T) @ Dcu.T
-    Xc = hist[1:, ic:ia]                               # xc_{k+1}
-    Xh = Xc @ law.E.T if law.E is not None else np.zeros((N, 0))
-    law.finish(Xc[-1].copy(), F[-1] @ S.T, Uref[-1].copy(), F[-1].copy(),
-               Fa[N].copy(), Fd[-1].copy())
+                                  time=(c0 + int(np.argmax(bad))) * dplant.h)
+        # the block's records from its rows (s_k for k = c0..c1, y_k for k < c1)
+        S_k = H[:mb, i_s:i_g]
+        X = S_k[:, ix:ic]
+        Fd[c0:c1] = H[:mb, :nf] + c * (X @ Cvt + W[c0:c1] @ Dvwt)     # F_d,k (Eq. 2)
+        Fb = F[c0:c1]
+        np.multiply(1 - m, Fd[c0:c1], out=Fb)
+        Fb += m * S_k[:, ia:ih]                        # f_k = (1 - m) F_d + m F_a
+        Fp = np.vstack([f_prev[None, :], Fb[:-1]])     # f_{k-1}
+        ob = out[c0:c1]
+        dot(X, Ct, out=ob)
+        ob += Fp @ Dut + W[c0:c1] @ Dwt
+        ys = ob[:, so] if noise is None else ob[:, so] + noise[c0:c1]
+        Uref[c0:c1] = S_k[:, ic:ia] @ law.Cc.T + ys @ Dcy.T + (Fp @ S.T) @ Dcu.T
+        if law.E is not None:
+            Xh[c0:c1] = H[1:mb + 1, i_s + ic:i_s + ia] @ law.E.T   # E xc_{k+1}
+        f_prev = Fb[-1].copy()
+        H[0] = H[mb]
+    s_N = H[0, i_s:i_g]
+    out[N] = s_N[ix:ic] @ Ct + f_prev @ Dut + W[N] @ Dwt
+    law.finish(s_N[ic:ia].copy(), f_prev @ S.T, Uref[-1].copy(), f_prev.copy(),
+               s_N[ia:ih].copy(), Fd[-1].copy())
     return out, F, Uref, Fd, Xh
 
 
@@ -955,6 +960,10 @@ def simulate_linear_case(params: VehicleParams, settings, design=None, *,
     """
     from ..simulate import Result
     from .closed_loop import _reduced_layout
+    # the modules a run uses, imported before its clock starts (what a process
+    # pays once, as the nonlinear plant's import of exudyn; wall_time_s is the run)
+    from .. import controllers, faults, linear_controller, mr_damper  # noqa: F401
+    from . import rail, solve  # noqa: F401
     settings = settings.check()
     wall0 = _time.perf_counter()
     if not (settle >= 0 and np.isfinite(settle)):
