@@ -198,6 +198,12 @@ def observer_without(design, drop, h: float):
     return DiscreteLQG(dataclasses.replace(design, model=sub, Kf=Kf), h), keep
 
 
+#: any True in a small bool array (``ndarray.any()`` costs ~2 us through
+#: numpy's Python-level reduction wrapper, ``count_nonzero`` ~0.2 us; both
+#: run at every sample)
+_count = np.count_nonzero
+
+
 class Supervisor:
     """Fault injection, detection and fallback for one :class:`SAPSController`.
 
@@ -285,10 +291,10 @@ class Supervisor:
         flagged = lost
         if self.k >= self._bias_from:                  # time >= bias_window
             flagged = lost | (np.abs(self._mean) > self.mon.bias_threshold)
-        if not flagged.any():                          # the usual step: nothing to report
+        if not _count(flagged):                        # the usual step: nothing to report
             return ys, []
         new = flagged & ~self.sensor_flag
-        if new.any():
+        if _count(new):
             for i in np.flatnonzero(new):
                 self._record("sensor lost" if lost[i] else "sensor biased", SENSOR_NAMES[i])
             self.sensor_flag |= new
@@ -302,7 +308,7 @@ class Supervisor:
             return []
         self._resid = self._resid * self._leak + self.h * flag
         new = (self._resid > self.mon.damper_time) & ~self.damper_flag
-        if new.any():
+        if _count(new):
             self.damper_flag |= new
             for i in np.flatnonzero(new):
                 self._record("damper stuck", f"damper{i + 1}")

@@ -524,7 +524,10 @@ class MRDampers(WheelsetSharing):
             c = inverse_command(f_ref, g0, g1, u_max, zero=mdl._k.zero, tiny=mdl._k.tiny)
         else:
             # the reference and the frozen affine force one driver lag ahead
-            r, g0, g1 = self.lead(np.vstack([f_ref, mdl._Cf @ mdl._S]))
+            buf = np.empty((3, self.n))           # [f_ref; -f0; -f1], a new array
+            buf[0] = f_ref                        # each step (the predictor keeps it)
+            np.dot(mdl._Cf, mdl._S, out=buf[1:])
+            r, g0, g1 = self.lead(buf)
             c = inverse_command(r, g0, g1, u_max, zero=mdl._k.zero, tiny=mdl._k.tiny)
         if self.hold is not None:
             c = self.hold
