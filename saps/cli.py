@@ -307,13 +307,32 @@ def cmd_tune(args):
             raise SapsInputError("bad preset name", key="name", value=args.name,
                                  allowed="letters, digits, _ . + - (up to 64), not passive or "
                                          "a paper preset (" + ", ".join(PAPER_PRESETS) + ")")
-    tuner = Tuner(p, TuneSettings(preset=args.preset, model=args.model, seeds=seeds,
-                                  duration=args.duration, design_model=args.design_model))
+    speed = validate.speed_kmh("speed", args.speed) / 3.6
+    if args.controller == "lqg":
+        tuner = Tuner(p, TuneSettings(preset=args.preset, model=args.model, seeds=seeds,
+                                      duration=args.duration, design_model=args.design_model,
+                                      speed=speed))
+    else:
+        from .run import plant_names
+        from .tune import tune_controller_kind
+        if args.model not in plant_names():
+            raise SapsInputError("unknown tuning plant", key="model", value=args.model,
+                                 allowed=", ".join(plant_names()))
+        if args.design_model is not None:
+            raise SapsInputError("a skyhook or hinf preset keeps its own design model",
+                                 key="design-model", value=args.design_model,
+                                 allowed="only with --controller lqg")
+        kind_settings = TuneSettings(preset="Q1", model=args.model, seeds=seeds,
+                                     duration=args.duration, speed=speed)
     if args.write:
         from .control import TUNED_FILE
         validate.output_file("write", TUNED_FILE)
-    result = tuner.run()
-    result["check_other_speeds"] = tuner.check_speeds(result["weights"])
+    if args.controller == "lqg":
+        result = tuner.run()
+        result["check_other_speeds"] = tuner.check_speeds(result["weights"])
+    else:
+        result = tune_controller_kind(args.controller, p, kind_settings)
+        result["check_other_speeds"] = []
     if args.write:
         _store_tuned(result, args)
     if args.json:
@@ -327,7 +346,7 @@ def cmd_tune(args):
               f"{f(st['ratio_front'], '.3f')} centre {f(st['ratio_centre'], '.3f')}  peak "
               f"{f(st['peak_force_n'], '.2f', 1e3)} kN" + (f"  ({st['note']})" if st["note"] else ""))
     r = result["result"]
-    print(f"{args.preset}-tuned: {result['weights']}: N_MVz front {100 * (r['ratio_front'] - 1):+.0f}%, "
+    print(f"{_tuned_name(args)}: {result['weights']}: N_MVz front {100 * (r['ratio_front'] - 1):+.0f}%, "
           f"centre {100 * (r['ratio_centre'] - 1):+.0f}%, peak force {r['peak_force_n'] / 1e3:.2f} kN")
     for c in result["check_other_speeds"]:
         print(f"  at {c['speed_kmh']:g} km/h: front {100 * (c['ratio_front'] - 1):+.0f}%, "
@@ -335,18 +354,33 @@ def cmd_tune(args):
     return 0
 
 
+def _tuned_name(args) -> str:
+    """The preset name ``saps tune --write`` stores: ``--name``, else
+    ``PRESET-tuned`` (LQG) or ``KIND-tuned-MODEL``."""
+    custom = getattr(args, "name", None)
+    if custom:
+        return custom
+    kind = getattr(args, "controller", "lqg")
+    return f"{args.preset}-tuned" if kind == "lqg" else f"{kind}-tuned-{args.model}"
+
+
 def _store_tuned(result, args):
     """Write the tuned preset into models/controllers.toml (atomically)."""
     from .control import store_preset
     r = result["result"]
     custom = getattr(args, "name", None)
-    name = custom or f"{args.preset}-tuned"
+    name = _tuned_name(args)
+    kind = getattr(args, "controller", "lqg")
+    speed = getattr(args, "speed", 230.0)
     store_preset(name, {
         "kind": result.get("kind", "lqg"),
         "parameters": result["weights"],
-        "command": f"saps tune --preset {args.preset} --model {args.model} "
+        "command": "saps tune "
+                   + (f"--preset {args.preset} " if kind == "lqg" else f"--controller {kind} ")
+                   + f"--model {args.model} "
                    + (f"--design-model {dm} " if (dm := getattr(args, "design_model", None)) else "")
                    + f"--seeds {args.seeds} --duration {args.duration:g} "
+                   + (f"--speed {speed:g} " if speed != 230.0 else "")
                    + (f"--name {name} " if custom else "") + "--write",
         "tuned_on": result.get("settings", {}).get("model", args.model),
         "ratio_front": r["ratio_front"], "ratio_centre": r["ratio_centre"],
@@ -823,9 +857,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = add("tune", "tune Q1/Q2 weights by the paper's procedure (one at a time, then combine)",
              cmd_tune)
+    sp.add_argument("--controller", choices=("lqg", "skyhook", "hinf"), default="lqg",
+                    help="what is tuned: the LQG weights of --preset (default), the modal "
+                         "skyhook gains c_z, c_theta, or the H-infinity performance gain and "
+                         "8-16 Hz peak (each design checked as it would run)")
     sp.add_argument("--preset", choices=("Q1", "Q2"), default="Q2")
     sp.add_argument("--model", default="coupling",
                     help="tuning plant: coupling, classic, detailed or detailed-linear")
+    sp.add_argument("--speed", type=float, default=230.0, metavar="KMH",
+                    help="tuning speed (default 230 km/h)")
     sp.add_argument("--design-model", default=None,
                     help="model the LQG is designed on (default: the plant if reduced, "
                          "else coupling)")

@@ -289,3 +289,19 @@ def tune_parameters(params: VehicleParams, settings: TuneSettings, controller: s
             "settings": {"model": settings.model, "design_model": tuner.design_model,
                          "speed_kmh": settings.speed * 3.6, "seeds": list(settings.seeds),
                          "duration_s": settings.duration, "force_limit_n": settings.force_limit}}
+
+
+#: the controller kinds ``saps tune --controller`` tunes besides the LQG
+#: weights (``module:function``, each ``f(params, settings) -> result``)
+KIND_TUNERS = {"skyhook": "saps.skyhook:tune_skyhook", "hinf": "saps.hinf:tune_hinf"}
+
+
+def tune_controller_kind(kind: str, params, settings: TuneSettings) -> dict:
+    """The paper's procedure for a non-LQG kind (:data:`KIND_TUNERS`) on
+    ``settings.model`` at ``settings.speed``; the ``saps tune`` result."""
+    import importlib
+    if kind not in KIND_TUNERS:
+        raise SapsInputError("no tuner for this controller kind", key="controller", value=kind,
+                             allowed="lqg, " + ", ".join(KIND_TUNERS))
+    module, func = KIND_TUNERS[kind].split(":")
+    return getattr(importlib.import_module(module), func)(params, settings)

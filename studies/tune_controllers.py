@@ -1,7 +1,8 @@
 """Tune a non-LQG controller kind by the paper's procedure and (optionally) store it.
 
-The LQG presets are tuned by ``saps tune``; this script does the same for the
-kinds of issue 14 until the CLI has ``saps tune --controller``:
+``saps tune --controller skyhook|hinf`` does the same from the command line
+(:func:`saps.tune.tune_controller_kind`); this script made the stored presets
+(their ``command``) and keeps the full step log (``--json FILE``):
 
 * ``skyhook``: c_z, c_theta (:func:`saps.skyhook.tune_skyhook`);
 * ``hinf``: performance gain and 8-16 Hz peak of the weight
@@ -23,18 +24,14 @@ import warnings
 
 from saps import __version__
 from saps.control import store_preset
-from saps.hinf import tune_hinf
 from saps.io import atomic_write_json
 from saps.params import load_vehicle
-from saps.skyhook import tune_skyhook
-from saps.tune import TuneSettings
-
-TUNERS = {"skyhook": tune_skyhook, "hinf": tune_hinf}
+from saps.tune import KIND_TUNERS, TuneSettings, tune_controller_kind
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--kind", choices=sorted(TUNERS), required=True)
+    ap.add_argument("--kind", choices=sorted(KIND_TUNERS), required=True)
     ap.add_argument("--model", choices=("coupling", "classic"), default="coupling")
     ap.add_argument("--seeds", default="1,2,3")
     ap.add_argument("--duration", type=float, default=30.0)
@@ -51,7 +48,7 @@ def main():
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        result = TUNERS[args.kind](p, settings)
+        result = tune_controller_kind(args.kind, p, settings)
     result["wall_time_s"] = time.perf_counter() - t0
     r = result["result"]
     name = args.name or f"{args.kind}-tuned-{args.model}"

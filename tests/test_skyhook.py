@@ -140,10 +140,9 @@ def _fake_result(amplitude, settings):
     return Result(t=t, channels=ch, settings=settings)
 
 
-def test_tuner_is_plant_agnostic_and_finds_the_optimum(p, monkeypatch):
-    """Any registered plant: one whose N_MVz has its minimum at c_z = 10^0.5 x
-    default and c_theta = 10 x default (on the scan grid); the paper's
-    procedure finds it."""
+def _bowl_plant(p):
+    """A plant whose N_MVz ratio has its minimum 0.3 at c_z = 10^0.5 x default
+    and c_theta = 10 x default (on the scan grid): ``(plant, best gains)``."""
     d0 = default_gains(p)
     best = {"c_z": d0["c_z"] * 10**0.5, "c_theta": d0["c_theta"] * 10.0}
 
@@ -154,6 +153,14 @@ def test_tuner_is_plant_agnostic_and_finds_the_optimum(p, monkeypatch):
         dist = sum(math.log10(max(getattr(design, n), 1.0) / best[n]) ** 2 for n in best)
         return _fake_result(0.3 + 0.1 * dist, settings)
 
+    return plant, best
+
+
+def test_tuner_is_plant_agnostic_and_finds_the_optimum(p, monkeypatch):
+    """Any registered plant: one whose N_MVz has its minimum at c_z = 10^0.5 x
+    default and c_theta = 10 x default (on the scan grid); the paper's
+    procedure finds it."""
+    plant, best = _bowl_plant(p)
     import saps.run
     monkeypatch.setattr(saps.run, "_PLANTS", dict(saps.run._PLANTS))    # registered for this test
     register_plant("test-skyhook-bowl", plant)
@@ -164,6 +171,44 @@ def test_tuner_is_plant_agnostic_and_finds_the_optimum(p, monkeypatch):
         assert r["weights"][n] == pytest.approx(best[n], rel=1e-6)
     assert r["result"]["ratio_centre"] == pytest.approx(0.3, rel=1e-3)
     assert r["weights"]["corner_hz"] == 1.0 and len(GRID) == 9
+
+
+def test_saps_tune_controller_skyhook_tunes_and_stores(p, monkeypatch, tmp_path, capsys):
+    """``saps tune --controller skyhook``: the same procedure from the command
+    line (on the bowl plant above), ``--write`` stores the preset with the
+    command that makes it; bad options exit 2."""
+    import json
+
+    import saps.control
+    import saps.run
+    from saps.cli import main
+    plant, best = _bowl_plant(p)
+    monkeypatch.setattr(saps.run, "_PLANTS", dict(saps.run._PLANTS))
+    register_plant("test-skyhook-bowl", plant)
+    f = tmp_path / "controllers.toml"
+    f.write_text(saps.control.TUNED_FILE.read_text())
+    for e in controller_presets().values():          # the weight tables beside it
+        if "weight_table" in e:
+            (tmp_path / e["weight_table"]).write_text(
+                (saps.control.TUNED_FILE.parent / e["weight_table"]).read_text())
+    monkeypatch.setattr(saps.control, "TUNED_FILE", f)
+    argv = ["tune", "--controller", "skyhook", "--model", "test-skyhook-bowl", "--seeds", "1",
+            "--duration", "5"]
+    assert main(argv + ["--write", "--json"]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["kind"] == "skyhook"
+    for n in best:
+        assert r["weights"][n] == pytest.approx(best[n], rel=1e-6)
+    stored = saps.control.controller_presets(f)["skyhook-tuned-test-skyhook-bowl"]
+    assert stored["kind"] == "skyhook"
+    assert stored["parameters"]["c_z"] == pytest.approx(best["c_z"], rel=1e-6)
+    assert stored["command"].startswith("saps tune --controller skyhook --model test-skyhook-bowl")
+    for bad in (["--design-model", "classic"], ["--speed", "1000"]):
+        assert main(argv + bad) == 2, bad
+    assert main([a if a != "test-skyhook-bowl" else "nowhere" for a in argv]) == 2
+    with pytest.raises(SystemExit) as exc:                 # argparse's choices: exit 2
+        main(["tune", "--controller", "bogus"])
+    assert exc.value.code == 2
 
 
 def test_presets_of_other_kinds_round_trip(tmp_path):
