@@ -231,6 +231,27 @@ def test_a_linear_law_folded_into_the_plant_is_the_stepped_loop(p, plant, name, 
                                atol=1e-9 * np.abs(stepped.dampers.force).max())
 
 
+def test_the_folded_loop_with_per_damper_held_forces(p, plant):
+    """When the accelerometers feel the left and right dampers of a wheelset
+    differently, the folded loop keeps each damper's held force in its state
+    (not only the wheelset sums): a plant whose bogie sensors feel damper 1
+    10 % more than damper 2, folded against stepped."""
+    from saps.detailed import linear_plant as L
+    from saps.linear_controller import Stepped
+    so = plant.rows("sensor")
+    Du = plant.Du.copy()
+    Du[so, 0] *= 1.1
+    lop = dataclasses.replace(plant, Du=Du, info={**plant.info, "key": None})
+    dp = lop.discrete(H)
+    W, _ = L.rail_inputs(lop, "chinese-ballastless+slab", 2.0, H, seed=1)
+    make = _step_object(p, "Q2")
+    a = L.closed_loop_outputs(dp, W, make(), None)
+    b = L.closed_loop_outputs(dp, W, Stepped(make()), None)
+    for what, x, y in zip(("out", "F", "uref", "demand", "estimate"), a, b):
+        scale = np.maximum(np.abs(y).max(axis=0), 1e-300)
+        assert np.max(np.abs(x - y) / scale) < 1e-7, what
+
+
 @pytest.mark.parametrize("options", [dict(actuator="mr"), dict(lag="coefficient"),
                                      dict(actuator="active"),
                                      dict(faults=["damper1=soft"]),
