@@ -312,12 +312,8 @@ def cmd_tune(args):
         tuner = Tuner(p, TuneSettings(preset=args.preset, model=args.model, seeds=seeds,
                                       duration=args.duration, design_model=args.design_model,
                                       speed=speed))
-    else:
-        from .run import plant_names
+    else:                                   # (the tuner checks the plant name)
         from .tune import tune_controller_kind
-        if args.model not in plant_names():
-            raise SapsInputError("unknown tuning plant", key="model", value=args.model,
-                                 allowed=", ".join(plant_names()))
         if args.design_model is not None:
             raise SapsInputError("a skyhook or hinf preset keeps its own design model",
                                  key="design-model", value=args.design_model,
