@@ -148,19 +148,57 @@ def paper_cases(studies: dict, plant: str, duration: float, seeds, track: str, d
 def run_paper(out: Path, *, plant: str = "detailed", duration: float = 60.0, seeds=(1, 2, 3),
               track: str | None = None, dt: float = 1e-3, jobs=None, scheduler=None,
               vehicle=None, progress: bool = True, studies: dict | None = None) -> dict:
-    """Run (or resume) every case of the paper study into ``out/store``."""
+    """Run (or resume) every case of the paper study into ``out/store``, and
+    the products that need no case: ``modes.json``, the mode pictures and
+    (detailed plants) ``calibration.json``.
+
+    Those products come first, so that they overlap the work instead of
+    following it: the beam calibration (its own FE car-body, with the converter
+    rigid, ~35 s) in a process of its own (:class:`saps.sweep.SideJob`;
+    inline with ``jobs=1``) while this process builds the plant's FE modes for
+    the modes and pictures, which the sweep's workers then read from the cache
+    instead of each building them at the same time.
+    """
     from .params import load_vehicle
-    from .sweep import run_sweep
+    from .sweep import SideJob
     from .track import DEFAULT_TRACK
     out = Path(out)
     studies = studies or load_studies()
     params = load_vehicle(vehicle)
     track = track or DEFAULT_TRACK
     cases = paper_cases(studies, plant, duration, list(seeds), track, dt, params=params)
+    cal_file = out / "calibration.json"
+    side = None
+    if _detailed(plant) and not cal_file.exists():
+        side = SideJob(_calibration_record, params, duration,
+                       inline=jobs == 1 and scheduler is None)
+    try:
+        _modes_products(out, params, plant)
+        summary, cases = _paper_sweeps(out, studies, cases, plant=plant, duration=duration,
+                                       seeds=seeds, track=track, dt=dt, jobs=jobs,
+                                       scheduler=scheduler, vehicle=vehicle, params=params,
+                                       progress=progress)
+        if side is not None:
+            atomic_write_json(cal_file, side.result())
+    finally:
+        if side is not None:
+            side.close()
+    atomic_write_json(out / "paper.json", {"plant": plant, "duration_s": duration,
+                                           "seeds": list(seeds), "studies": studies,
+                                           "track": track, "dt": dt,
+                                           "sweep": summary.to_json()})
+    return {"sweep": summary, "n_cases": len(cases)}
+
+
+def _paper_sweeps(out, studies, cases, *, plant, duration, seeds, track, dt, jobs, scheduler,
+                  vehicle, params, progress):
+    """The paper's cases, then the cases that depend on stored results (the
+    spot checks of a study, :data:`CASE_SOURCES`); the first sweep's summary
+    and every case."""
+    from .store import ResultStore
+    from .sweep import run_sweep
     summary = run_sweep(cases, out / "store", vehicle=vehicle, jobs=jobs, scheduler=scheduler,
                         progress=progress, description={"study": "paper", "plant": plant})
-    # cases that depend on stored results (the spot checks of a study, CASE_SOURCES)
-    from .store import ResultStore
     more = []
     for cfg in studies.values():
         follow = CASE_SOURCES.get(cfg["kind"], (None, None))[1]
@@ -172,26 +210,27 @@ def run_paper(out: Path, *, plant: str = "detailed", duration: float = 60.0, see
         run_sweep(more, out / "store", vehicle=vehicle, jobs=jobs, scheduler=scheduler,
                   progress=progress, description={"study": "paper (follow-up)", "plant": plant})
         cases = list(dict.fromkeys([*cases, *more]))
-    extras = {}
+    return summary, cases
+
+
+def _modes_products(out: Path, params, plant) -> None:
+    """``modes.json`` and the mode pictures, unless the run has them."""
     modes_file = out / "modes.json"
     if not modes_file.exists():
-        extras["modes"] = _modes_json(params, plant)
-        atomic_write_json(modes_file, extras["modes"])
+        atomic_write_json(modes_file, _modes_json(params, plant))
     fig_dir = out / "figures"
     if not (fig_dir / "modes.done").exists():
         _mode_pictures(params, plant, fig_dir)
-    cal_file = out / "calibration.json"
-    if _detailed(plant) and not cal_file.exists():
-        from .detailed.calibration import MIN_RECORD_S, calibrate_beam
-        # (its own record: the cases' duration, within 10-60 s)
-        r = calibrate_beam(params, duration=min(max(duration, MIN_RECORD_S), 60.0))
-        atomic_write_json(cal_file, {**r.to_json(), "t": r.t[::4], "fe": {k: v[::4] for k, v in r.fe.items()},
-                                     "beam": {k: v[::4] for k, v in r.beam.items()}})
-    atomic_write_json(out / "paper.json", {"plant": plant, "duration_s": duration,
-                                           "seeds": list(seeds), "studies": studies,
-                                           "track": track, "dt": dt,
-                                           "sweep": summary.to_json()})
-    return {"sweep": summary, "n_cases": len(cases)}
+
+
+def _calibration_record(params, duration: float) -> dict:
+    """The content of ``calibration.json``: the beam fitted to the FE car-body
+    (:func:`saps.detailed.calibration.calibrate_beam`) on a record of the
+    cases' duration within 10-60 s, its time histories at every 4th sample."""
+    from .detailed.calibration import MIN_RECORD_S, calibrate_beam
+    r = calibrate_beam(params, duration=min(max(duration, MIN_RECORD_S), 60.0))
+    return {**r.to_json(), "t": r.t[::4], "fe": {k: v[::4] for k, v in r.fe.items()},
+            "beam": {k: v[::4] for k, v in r.beam.items()}}
 
 
 def _detailed(plant: str) -> bool:

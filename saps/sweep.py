@@ -463,6 +463,47 @@ def _worker_init():
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+class SideJob:
+    """``fn(*args)`` in one spawned process beside this one, for work that
+    needs no case of a sweep (e.g. the beam calibration of ``saps paper``), so
+    that it runs while this process builds or sweeps instead of after it.
+
+    The process runs its BLAS on one thread and ignores Ctrl-C (as the sweep's
+    workers do); ``fn`` and ``args`` must be picklable (a module-level
+    function).  :meth:`result` waits and returns the value or raises the
+    exception of ``fn``; a Ctrl-C while it waits (or :meth:`close`) stops the
+    process.  ``inline=True`` (one core, ``--jobs 1``) runs ``fn`` in
+    :meth:`result` instead, in this process.
+    """
+
+    def __init__(self, fn, *args, inline: bool = False):
+        self._fn, self._args, self._ex, self._fut = fn, args, None, None
+        self._closed = False
+        if not inline:
+            ctx = multiprocessing.get_context("spawn")
+            with _single_threaded_children():
+                self._ex = cf.ProcessPoolExecutor(max_workers=1, mp_context=ctx,
+                                                  initializer=_worker_init)
+                self._fut = self._ex.submit(fn, *args)   # (spawns the process now)
+
+    def result(self):
+        if self._ex is None:
+            return self._fn(*self._args)
+        try:
+            return self._fut.result()
+        finally:
+            self.close()
+
+    def close(self):
+        """Stop the process (if it still runs) and free it (again: nothing)."""
+        ex = self._ex
+        if ex is not None and not self._closed:
+            self._closed = True
+            if not self._fut.done():
+                _kill_pool(ex)
+            ex.shutdown(wait=True, cancel_futures=True)
+
+
 def _kill_pool(ex: cf.ProcessPoolExecutor):
     if hasattr(ex, "terminate_workers"):          # Python >= 3.14
         with contextlib.suppress(Exception):

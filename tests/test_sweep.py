@@ -381,3 +381,24 @@ def test_pool_workers_get_one_blas_thread_unless_the_user_set_it(monkeypatch):
         seen = {k: os.environ.get(k) for k in THREAD_VARIABLES}
     assert seen == {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "3"}
     assert "OPENBLAS_NUM_THREADS" not in os.environ and os.environ["MKL_NUM_THREADS"] == "3"
+
+
+def test_side_job_runs_in_another_process_returns_raises_and_stops():
+    """:class:`saps.sweep.SideJob` (the beam calibration of ``saps paper``
+    beside the FE build and the sweep): its value comes from another process
+    (inline: from this one), its exception is raised where the result is
+    asked for, and closing it stops a job that still runs."""
+    import math
+    from saps.sweep import SideJob
+    job = SideJob(os.getpid)
+    assert job.result() != os.getpid()
+    assert SideJob(os.getpid, inline=True).result() == os.getpid()
+    assert SideJob(math.factorial, 20).result() == 2432902008176640000
+    with pytest.raises(ValueError, match="math domain error"):
+        SideJob(math.sqrt, -1.0).result()
+    t0 = time.perf_counter()
+    job = SideJob(time.sleep, 60.0)
+    job.close()
+    job.close()                                   # again: nothing
+    assert time.perf_counter() - t0 < 30.0
+    assert job._fut.done()
