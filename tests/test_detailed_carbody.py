@@ -446,3 +446,24 @@ def test_bad_mesh_or_geometry_against_the_vehicle(tmp_path):
         cb.build_carbody_fe(low, CFG)
     with pytest.raises(SapsInputError, match="method"):
         cb.carbody_modes(P, CFG, method="guyan")
+
+
+def test_shift_invert_factor_solves_and_gives_the_chain_modes():
+    """The factor of ``K - shift M`` (no pivoting: it is positive definite)
+    solves the system, and the shift-invert Lanczos gives the closed-form
+    modes of a free-free chain of springs and masses."""
+    import scipy.sparse as sps
+    from saps.detailed.carbody.solver import _factor, solve_modes
+    rng = np.random.default_rng(3)
+    n = 40                                    # free-free chain of unit springs and masses
+    K = sps.diags([-np.ones(n - 1), np.r_[1.0, 2 * np.ones(n - 2), 1.0], -np.ones(n - 1)],
+                  [-1, 0, 1]).tocsr()
+    M = sps.identity(n, format="csr")
+    b = rng.standard_normal(n)
+    x = _factor(K, M, -1.0).matvec(b)
+    np.testing.assert_allclose((K + M) @ x, b, rtol=0, atol=1e-12)
+    # closed form of the chain: omega_k^2 = 4 sin^2(k pi / (2 n)), k = 1 ..
+    w2, _, rigid = solve_modes(K, M, n_modes=5, n_rigid=1, shift_hz=0.01)
+    k = np.arange(1, 6)
+    np.testing.assert_allclose(w2, 4 * np.sin(k * np.pi / (2 * n)) ** 2, rtol=1e-9)
+    assert abs(rigid[0]) < 1e-9
