@@ -67,7 +67,7 @@ from scipy import signal
 from scipy.integrate import trapezoid
 
 from saps.errors import SapsInputError
-from saps.validate import finite_result
+from saps.validate import finite_result, positive
 
 __all__ = [
     "ShortRecordWarning", "WEIGHTINGS", "MIN_FS", "ACCURATE_FS",
@@ -131,14 +131,7 @@ def _check_name(name):
 
 
 def _check_fs(fs, minimum=None):
-    try:
-        fs = float(fs)
-    except (TypeError, ValueError):
-        raise SapsInputError("sampling rate is not a number", key="fs",
-                             value=fs, allowed="> 0 Hz") from None
-    if not math.isfinite(fs) or fs <= 0.0:
-        raise SapsInputError("sampling rate must be finite and positive",
-                             key="fs", value=fs, allowed="> 0 Hz")
+    fs = positive("fs", fs, "Hz")
     if minimum is not None and fs < minimum:
         raise SapsInputError(
             f"sampling rate {fs:g} Hz is too low for the EN 12299 weighting "
@@ -167,14 +160,7 @@ def _check_signal(a, key="a"):
 
 
 def _window_samples(window, fs):
-    try:
-        window = float(window)
-    except (TypeError, ValueError):
-        raise SapsInputError("window is not a number", key="window",
-                             value=window, allowed="> 0 s") from None
-    if not math.isfinite(window) or window <= 0.0:
-        raise SapsInputError("window must be finite and positive",
-                             key="window", value=window, allowed="> 0 s")
+    window = positive("window", window, "s")
     n = int(round(window * fs))
     if n < 1:
         raise SapsInputError("window is shorter than one sample",
