@@ -238,6 +238,14 @@ def spot_cases(worst, cfg, *, plant, duration, seeds, track, dt):
     return [_case(base, model=main, speed_kmh=v0, faults=(f,), **_mr_fields(s)) for f in worst]
 
 
+def follow_up_sources(cfg, *, plant, duration, seeds, track, dt, params) -> list:
+    """The cases :func:`follow_up_cases` reads: the study's cases on the fault
+    plant (the single faults and their references)."""
+    _, fplant = _plants(settings(cfg), plant)
+    return [c for c in study_cases(cfg, plant=plant, duration=duration, seeds=seeds,
+                                   track=track, dt=dt, params=params) if c.model == fplant]
+
+
 def follow_up_cases(cfg, store, *, plant, duration, seeds, track, dt, params) -> list:
     """The spot checks on the main plant, from the stored fault-plant results."""
     from .run import vehicle_digest

@@ -174,7 +174,7 @@ def run_paper(out: Path, *, plant: str = "detailed", duration: float = 60.0, see
                        inline=jobs == 1 and scheduler is None)
     try:
         _modes_products(out, params, plant)
-        summary, cases = _paper_sweeps(out, studies, cases, plant=plant, duration=duration,
+        summary, n_cases = _paper_sweeps(out, studies, cases, plant=plant, duration=duration,
                                        seeds=seeds, track=track, dt=dt, jobs=jobs,
                                        scheduler=scheduler, vehicle=vehicle, params=params,
                                        progress=progress)
@@ -187,30 +187,35 @@ def run_paper(out: Path, *, plant: str = "detailed", duration: float = 60.0, see
                                            "seeds": list(seeds), "studies": studies,
                                            "track": track, "dt": dt,
                                            "sweep": summary.to_json()})
-    return {"sweep": summary, "n_cases": len(cases)}
+    return {"sweep": summary, "n_cases": n_cases}
 
 
 def _paper_sweeps(out, studies, cases, *, plant, duration, seeds, track, dt, jobs, scheduler,
                   vehicle, params, progress):
-    """The paper's cases, then the cases that depend on stored results (the
-    spot checks of a study, :data:`CASE_SOURCES`); the first sweep's summary
-    and every case."""
-    from .store import ResultStore
+    """The paper's cases, and in the same sweep the cases that depend on
+    stored results (the spot checks of a study, :data:`CASE_SOURCES`: made
+    from the store once that study's cases are in it); the sweep's summary
+    and the number of its cases."""
+    from functools import partial
+
     from .sweep import run_sweep
-    summary = run_sweep(cases, out / "store", vehicle=vehicle, jobs=jobs, scheduler=scheduler,
-                        progress=progress, description={"study": "paper", "plant": plant})
-    more = []
+    kw = dict(plant=plant, duration=duration, seeds=list(seeds), track=track, dt=dt,
+              params=params)
+    follow_ups = []
     for cfg in studies.values():
-        follow = CASE_SOURCES.get(cfg["kind"], (None, None))[1]
+        make_cases, follow, sources = CASE_SOURCES.get(cfg["kind"], (None, None, None))
         if follow is not None:
-            more += follow(cfg, ResultStore(out / "store", create=False), plant=plant,
-                           duration=duration, seeds=list(seeds), track=track, dt=dt,
-                           params=params)
-    if more:
-        run_sweep(more, out / "store", vehicle=vehicle, jobs=jobs, scheduler=scheduler,
-                  progress=progress, description={"study": "paper (follow-up)", "plant": plant})
-        cases = list(dict.fromkeys([*cases, *more]))
-    return summary, cases
+            follow_ups.append(((sources or make_cases)(cfg, **kw),
+                               partial(_follow_up, follow, cfg, out / "store", kw)))
+    summary = run_sweep(cases, out / "store", vehicle=vehicle, jobs=jobs, scheduler=scheduler,
+                        progress=progress, description={"study": "paper", "plant": plant},
+                        follow_ups=follow_ups)
+    return summary, summary.total
+
+
+def _follow_up(follow, cfg, store, kw):
+    from .store import ResultStore
+    return follow(cfg, ResultStore(store, create=False), **kw)
 
 
 def _modes_products(out: Path, params, plant) -> None:
@@ -391,8 +396,10 @@ def _index(store) -> dict:
 #: study kind -> the function that writes its section (see :func:`section_builder`)
 SECTION_BUILDERS: dict = {}
 #: study kind -> (cases(cfg, plant=, duration=, seeds=, track=, dt=, params=),
-#: follow-up cases from the store after the sweep, or None): a study whose cases
-#: are not the plant x speed x controller grid of the figure configs
+#: follow_up(cfg, store, **the same) or None: more cases made from the stored
+#: results, sources(cfg, **the same) or None: the cases follow_up reads (None:
+#: all of the study's)): a study whose cases are not the plant x speed x
+#: controller grid of the figure configs
 CASE_SOURCES: dict = {}
 
 
@@ -834,7 +841,12 @@ def _mr_follow_up(*args, **kw):
     return follow_up_cases(*args, **kw)
 
 
-CASE_SOURCES["mr_faults"] = (_mr_cases, _mr_follow_up)
+def _mr_follow_up_sources(*args, **kw):
+    from .mr_study import follow_up_sources
+    return follow_up_sources(*args, **kw)
+
+
+CASE_SOURCES["mr_faults"] = (_mr_cases, _mr_follow_up, _mr_follow_up_sources)
 
 
 @section_builder("passive_damping")
@@ -849,4 +861,4 @@ def _passive_damping_cases(*args, **kw):
     return study_cases(*args, **kw)
 
 
-CASE_SOURCES["passive_damping"] = (_passive_damping_cases, None)
+CASE_SOURCES["passive_damping"] = (_passive_damping_cases, None, None)

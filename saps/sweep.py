@@ -576,7 +576,8 @@ def _progress_bar(total: int, progress: bool, desc: str):
 
 def run_sweep(cases: Iterable[Case], store: ResultStore | str | Path, *, vehicle=None,
               jobs: int | None = None, scheduler=None, progress: bool = True,
-              retry_failed: bool = False, description: dict | None = None) -> SweepSummary:
+              retry_failed: bool = False, description: dict | None = None,
+              follow_ups=()) -> SweepSummary:
     """Run every case not yet in the store; write each one as it completes.
 
     Parameters
@@ -596,6 +597,15 @@ def run_sweep(cases: Iterable[Case], store: ResultStore | str | Path, *, vehicle
         Run cases recorded as failed again (default: keep their record).
     description : dict, optional
         Stored in the manifest under ``"sweep"`` (e.g. the command line).
+    follow_ups : sequence of (sources, make), optional
+        Cases that depend on stored results (the spot checks of a study):
+        ``make()`` returns more cases and is called once every case of
+        ``sources`` (Cases, a part of ``cases``) is in the store, done or
+        failed; its cases join this sweep ahead of the jobs not yet started,
+        so that they run beside the rest instead of after it (the sources
+        are handed out first).  An exception of ``make`` lets the sweep
+        finish and is raised at its end.  An interrupted sweep makes no
+        follow-up whose sources it did not finish.
 
     Ctrl-C or SIGTERM cancels what is pending and returns with
     ``interrupted=True``; everything finished is in the store.
@@ -616,20 +626,62 @@ def run_sweep(cases: Iterable[Case], store: ResultStore | str | Path, *, vehicle
         summary.removed_temporary = len(store.clean_temporary())
         store.write_manifest([(cid, c.to_dict()) for cid, c in unique.items()],
                              vehicle=params.source, vehicle_digest=digest, extra=description)
-        todo = []
-        for cid, c in unique.items():
-            state, rec = store.state(cid)
-            retry = retry_failed or (state == "failed" and bool((rec.get("error") or {})
-                                                                .get("retryable")))
-            if state == "ok" or (state == "failed" and not retry):
-                summary.skipped += 1
-            else:
-                todo.append((cid, c))
+
+        def to_run(items):
+            """The ``(id, case)`` of ``items`` that need a run (counted as skipped otherwise)."""
+            out = []
+            for cid, c in items:
+                state, rec = store.state(cid)
+                retry = retry_failed or (state == "failed" and bool((rec.get("error") or {})
+                                                                    .get("retryable")))
+                if state == "ok" or (state == "failed" and not retry):
+                    summary.skipped += 1
+                else:
+                    out.append((cid, c))
+            return out
+
+        todo = to_run(unique.items())
         summary.remaining = len(todo)
+        queued = {cid for cid, _ in todo}
+        waiting = [({case_id(c.resolved(), digest) for c in src} & queued, make)
+                   for src, make in follow_ups]
+        first = set().union(*(ids for ids, _ in waiting))
+        todo = [x for x in todo if x[0] in first] + [x for x in todo if x[0] not in first]
+        errors = []
+
+        def follow() -> list:
+            """The ``(id, case)`` of every follow-up whose sources are all stored."""
+            new = []
+            for entry in [w for w in waiting if not w[0]]:
+                waiting.remove(entry)
+                try:
+                    made = [c.resolved() for c in entry[1]()]
+                except Exception as exc:  # noqa: BLE001 -- raised once the sweep is over
+                    errors.append(exc)
+                    continue
+                added = {}
+                for c in made:
+                    cid = case_id(c, digest)
+                    if cid not in unique:
+                        unique[cid] = added[cid] = c
+                if added:
+                    store.write_manifest([(cid, c.to_dict()) for cid, c in added.items()],
+                                         vehicle=params.source, vehicle_digest=digest,
+                                         extra=description)
+                summary.total += len(added)
+                new += to_run(added.items())
+            if new:
+                summary.remaining += len(new)
+                bar.total += len(new)
+                bar.refresh()
+            return new
+
         if scheduler is not None:
             summary.backend = "dask"
         else:
-            summary.jobs = max(1, min(jobs or _default_jobs(), len(todo) or 1))
+            # (follow-ups may add cases: then the workers are not capped by todo)
+            summary.jobs = max(1, min(jobs or _default_jobs(),
+                                      len(todo) + (summary.total if follow_ups else 0) or 1))
             summary.backend = "inline" if summary.jobs == 1 else "processes"
         bar = _progress_bar(len(todo), progress,
                             f"saps sweep ({summary.skipped} of {summary.total} already done)"
@@ -642,6 +694,8 @@ def run_sweep(cases: Iterable[Case], store: ResultStore | str | Path, *, vehicle
                 out["record"]["id_computed_by_worker"] = out["id"]
             with interrupts.atomic():          # stored and counted, or neither
                 store.write_case(expected, out["record"], out["arrays"])
+                for ids, _ in waiting:
+                    ids.discard(expected)
                 summary.ran += 1
                 summary.remaining -= 1
                 if out["record"]["status"] == "ok":
@@ -653,19 +707,24 @@ def run_sweep(cases: Iterable[Case], store: ResultStore | str | Path, *, vehicle
                 bar.set_postfix_str(f"{summary.failed} failed")
             bar.update(1)
 
+        todo += follow()                       # (sources already stored)
         try:
             with interrupts.installed():
-                if not todo:
-                    pass
-                elif scheduler is not None:
-                    _run_dask(todo, params, digest, scheduler, done, summary)
+                if scheduler is not None:
+                    while todo:
+                        _run_dask(todo, params, digest, scheduler, done, summary)
+                        todo = follow()
                 elif summary.jobs == 1:
-                    for job in plan_jobs(todo, 1):
+                    queue = plan_jobs(todo, 1)
+                    while queue:
+                        job = queue.pop(0)
                         for out, (cid, _) in zip(run_cases([c for _, c in job], params), job):
                             done(out, cid)
-                else:
-                    summary.worker_restarts = _run_pool(plan_jobs(todo, summary.jobs), params,
-                                                        digest, summary.jobs, done)
+                        queue[:0] = plan_jobs(follow(), 1)
+                elif todo:
+                    summary.worker_restarts = _run_pool(
+                        plan_jobs(todo, summary.jobs), params, digest, summary.jobs, done,
+                        more=lambda: plan_jobs(follow(), summary.jobs))
         except KeyboardInterrupt:
             summary.interrupted = True
         finally:
@@ -673,22 +732,26 @@ def run_sweep(cases: Iterable[Case], store: ResultStore | str | Path, *, vehicle
             with contextlib.suppress(OSError):
                 store.write_table()
     summary.wall_time_s = time.perf_counter() - wall0
+    if errors:
+        raise errors[0]
     return summary
 
 
-def _run_pool(todo, params, digest, jobs, done, max_restarts: int = 2) -> int:
+def _run_pool(todo, params, digest, jobs, done, max_restarts: int = 2, more=None) -> int:
     """Local processes, at most ``jobs`` jobs of :func:`plan_jobs` (a case or
     a batch, lists of ``(case id, case)``) handed out at a time (so a stop
     waits for the running jobs only); a pool whose worker died (segfault,
     OOM) is restarted and the unfinished jobs resubmitted (at most
-    ``max_restarts`` times).  The workers run their BLAS on one thread
-    (:func:`_single_threaded_children`)."""
+    ``max_restarts`` times).  ``more()``, called after each finished job,
+    returns jobs to hand out before the others (the sweep's follow-ups).
+    The workers run their BLAS on one thread (:func:`_single_threaded_children`)."""
     ctx = multiprocessing.get_context("spawn")       # no fork of a threaded parent
     with _single_threaded_children():
-        return _run_pool_spawned(ctx, todo, params, digest, jobs, done, max_restarts)
+        return _run_pool_spawned(ctx, todo, params, digest, jobs, done, max_restarts,
+                                 more or list)
 
 
-def _run_pool_spawned(ctx, todo, params, digest, jobs, done, max_restarts):
+def _run_pool_spawned(ctx, todo, params, digest, jobs, done, max_restarts, more=list):
     pending = list(todo)
     restarts = 0
     while pending:
@@ -730,6 +793,7 @@ def _run_pool_spawned(ctx, todo, params, digest, jobs, done, max_restarts):
                 completed, _ = cf.wait(list(running), return_when=cf.FIRST_COMPLETED)
                 for fut in completed:
                     collect(fut)
+                queue[:0] = more()
                 submit()
         except KeyboardInterrupt:
             # Ctrl-C / SIGTERM: start nothing more and let the running jobs (at

@@ -402,3 +402,42 @@ def test_side_job_runs_in_another_process_returns_raises_and_stops():
     job.close()                                   # again: nothing
     assert time.perf_counter() - t0 < 30.0
     assert job._fut.done()
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_follow_ups_join_the_sweep_once_their_sources_are_stored(tmp_path, jobs):
+    """``run_sweep(follow_ups=...)`` (the spot checks of ``saps paper``): the
+    follow-up is made from the store once its sources are in it, before the
+    other cases, and its cases run in the same sweep and are counted; an
+    exception of a follow-up is raised once the sweep has stored the rest;
+    a rerun makes the follow-ups again and runs nothing."""
+    store = ResultStore(tmp_path)
+    sources = expand_cases(["coupling"], [200, 250], ["passive"], duration=SHORT)
+    others = expand_cases(["coupling"], [200, 250, 300], ["Q1"], duration=SHORT)
+    seen = {}
+
+    def make():
+        # the sources are stored, and no other case yet when one worker runs
+        seen["sources"] = [store.state(case_id(c, DIGEST))[0] for c in sources]
+        seen["others"] = [store.state(case_id(c, DIGEST))[0] for c in others]
+        return [Case(model="coupling", controller="Q2", speed_kmh=230.0, duration=SHORT)]
+
+    s = run_sweep(others + sources, store, jobs=jobs, progress=False,
+                  follow_ups=[(sources, make)])
+    assert seen["sources"] == ["ok", "ok"]
+    if jobs == 1:
+        assert seen["others"] == ["missing"] * 3
+    assert (s.total, s.ran, s.ok, s.remaining) == (6, 6, 6, 0)
+    extra = Case(model="coupling", controller="Q2", speed_kmh=230.0, duration=SHORT)
+    assert store.state(case_id(extra, DIGEST))[0] == "ok"
+    assert case_id(extra, DIGEST) in {c["id"] for c in store.manifest()["cases"]}
+    again = run_sweep(others + sources, store, jobs=jobs, progress=False,
+                      follow_ups=[(sources, make)])
+    assert (again.total, again.ran, again.skipped) == (6, 0, 6)
+
+    def broken():
+        raise ValueError("no table")
+    more = expand_cases(["coupling"], [210], ["passive", "Q1"], duration=SHORT)
+    with pytest.raises(ValueError, match="no table"):
+        run_sweep(more, store, jobs=jobs, progress=False, follow_ups=[(more[:1], broken)])
+    assert all(store.state(case_id(c, DIGEST))[0] == "ok" for c in more)
