@@ -95,7 +95,7 @@ def solver_timers(p, s, design):
             cpu, wall = time.process_time() - c0, time.perf_counter() - w0
     finally:
         solve.dynamic_settings, vehicle.build_detailed = orig_settings, orig_build
-    solver = box["model"].mbs.sys["dynamicSolver"]
+    solver = box["model"].run_mbs.sys["dynamicSolver"]    # the system that ran
     tm, it = solver.timer, solver.it
     steps = int(round((s.duration + SETTLE) / s.dt))
     names = ("ODE2RHS", "massMatrix", "newtonIncrement", "AERHS", "reactionForces",
@@ -113,7 +113,7 @@ def pre_step_pieces(p, design):
     from saps.detailed.closed_loop import SampledSAPSHook
     from saps.detailed.vehicle import build_detailed
     m = build_detailed(p, None, speed=SPEED, semi_active=True)
-    sd = m.mbs.systemData
+    sd = m.run_mbs.systemData
     ctrl = step_controller(design, p, 1e-3, speed=SPEED)
     hook = SampledSAPSHook(ctrl, 1e-3)
     state = m.state()

@@ -324,14 +324,21 @@ def test_logged_channels_are_the_sensor_values(fast_model):
     the same times, and the same values to the accuracy of the linear
     kinematic maps (accelerations) or exactly (contacts).  (The damper
     connectors are inactive on the fast path, their sensors read zero; the
-    damper channels are compared with the reference path above.)"""
+    damper channels are compared with the reference path above.)  The sensors
+    are items of ``m.mbs``: this run is of the Exudyn items (the constant-mass
+    system off), which ``test_constant_mass_run_follows_the_exudyn_items``
+    compares with the constant-mass system."""
     from saps.detailed import solve
     m = fast_model
     prof = dv.detailed_track(m, DEFAULT_TRACK, duration=1.0, seed=3, settle=0.5)
     solve._lay_rail(m, prof, 1.5, 1e-3, 0.5)
     ss = solve.dynamic_settings(1.5, 1500, 1e-3, spectral_radius=0.8, linear_solver="sparse",
                                 sensors=True)
-    ok, _, _ = solve._solve(m, ss, None)
+    system, m._fast.system = m._fast.system, None
+    try:
+        ok, _, _ = solve._solve(m, ss, None)
+    finally:
+        m._fast.system = system
     assert ok
     log = m._fast.sensor_data(m._rail)
     assert set(log) == set(m.sensors)
@@ -342,6 +349,106 @@ def test_logged_channels_are_the_sensor_values(fast_model):
         np.testing.assert_array_equal(log[name][:, 0], exu_data[:, 0])
         err = np.sqrt(np.mean((log[name][:, -1] - exu_data[:, -1]) ** 2)) / np.std(exu_data[:, -1])
         assert err < (1e-9 if name.startswith("contact") else 1e-4), (name, err)
+
+
+# ---------------------------------------------------------------- constant mass
+def _rhs(mbs, q, v):
+    from saps.detailed.fastpath import evaluate_rhs
+    (f,), M = evaluate_rhs(mbs, [(q, v)])
+    return f, M
+
+
+def test_constant_mass_system_has_the_forces_and_mass_of_the_exudyn_items(fast_model):
+    """The constant-mass system (``run_mbs``) against the model's Exudyn items
+    (``mbs``: rigid bodies on Tait-Bryan nodes, the contacts as Cartesian
+    spring-dampers on the wheel points, the holds as constraints): the same
+    ODE2 right-hand side on every free coordinate at states off the
+    equilibrium (wheelset roll and pitch of 2e-3 rad, rail levels under the
+    axles, speeds), zero on the held ones, and the same mass matrix as the
+    items' at the static equilibrium."""
+    m = fast_model
+    fast = m._fast
+    assert fast.constant_mass == "on" and m.run_mbs is not m.mbs
+    held = sorted(m.coordinate_index(f"wheelset{j}.{c}") for j in range(1, 5) for c in ("y", "rz"))
+    free = np.setdiff1d(np.arange(m.n_coordinates), held)
+    init = exu.ConfigurationType.Initial
+    q0 = np.asarray(m.mbs.systemData.GetODE2Coordinates(configuration=init))
+    n = m.n_coordinates
+    _, M_items = _rhs(m.mbs, q0, np.zeros(n))
+    rng = np.random.default_rng(1)
+    try:
+        fast._set_z([2e-4, -1e-4, 3e-4, 0.0])
+        fast._set_dz([0.01, -0.02, 0.0, 0.005])
+        for _ in range(3):
+            q, v = q0.copy(), np.zeros(n)
+            q[free] += rng.normal(0, 1e-5, free.size)
+            for j in range(1, 5):
+                for c, dq, dv in (("z", 1e-4, 0.05), ("rx", 2e-3, 0.05), ("ry", 2e-3, 0.0)):
+                    i = m.coordinate_index(f"wheelset{j}.{c}")
+                    q[i] += rng.normal(0, dq)
+                    v[i] += rng.normal(0, dv)
+            f_items, _ = _rhs(m.mbs, q, v)
+            f_run, M_run = _rhs(m.run_mbs, q, v)
+            scale = np.abs(f_items[free]).max()
+            assert np.abs(f_run[free] - f_items[free]).max() < 1e-12 * scale
+            np.testing.assert_array_equal(f_run[held], 0.0)
+        np.testing.assert_allclose(M_run[np.ix_(free, free)], M_items[np.ix_(free, free)],
+                                   rtol=0, atol=1e-12 * np.abs(M_items).max())
+        # a held coordinate moves with nothing: its row is its own mass
+        assert np.count_nonzero(M_run[held]) == len(held)
+    finally:
+        fast.set_rail(m._rail, 0.0)
+
+
+def test_constant_mass_run_follows_the_exudyn_items(params, carbody):
+    """3 s at 230 km/h, passive and with Q2 forces from a closed loop: the
+    constant-mass system against the fast path's Exudyn items (the same
+    model with ``FastPath.system`` off): channels within 1e-6 of their
+    standard deviation, the held coordinates exactly at the static
+    equilibrium."""
+    from saps.control import design_lqg, resolve_controller
+    from saps.controllers import step_controller
+    from saps.detailed.closed_loop import SampledSAPSHook
+    design = design_lqg(params, resolve_controller("Q2"), name="Q2")
+    for semi_active in (False, True):
+        runs = []
+        for constant in (True, False):
+            m = dv.build_detailed(params, carbody, speed=V230, semi_active=semi_active)
+            assert m._fast.constant_mass == "on"
+            if not constant:
+                m._fast.system = m._fast.damper_object = None
+            hook = SampledSAPSHook(step_controller(design, params, 1e-3, speed=V230), 1e-3) \
+                if semi_active else None
+            prof = dv.detailed_track(m, DEFAULT_TRACK, duration=DURATION, seed=3, settle=SETTLE)
+            runs.append(dv.simulate_detailed(m, DURATION, 1e-3, track_profile=prof, settle=SETTLE,
+                                             step_hook=hook, newton="one-step"))
+            if constant and semi_active:
+                # the hook's forces went into the system that ran, the last ones back
+                # into the model's own (the linear plant's input matrices read them there)
+                f_run = m.run_mbs.GetObjectParameter(m._fast.damper_object, "forceVector")
+                f_own = m.mbs.GetObjectParameter(m._damper_object, "forceVector")
+                np.testing.assert_array_equal(f_own, f_run)
+                assert np.abs(f_own).max() > 100.0 and m._damper_sink is None
+            if constant:
+                q_end = m.q()
+                q0 = np.asarray(m.mbs.systemData.GetODE2Coordinates(
+                    configuration=exu.ConfigurationType.Initial))
+                for j in range(1, 5):
+                    for c in ("y", "rz"):
+                        i = m.coordinate_index(f"wheelset{j}.{c}")
+                        assert q_end[i] == q0[i]
+        drift = _drift(runs[1], runs[0], CHANNELS)
+        assert max(drift.values()) < 1e-6, (semi_active, drift)
+
+
+def test_a_model_the_constant_mass_system_cannot_take_runs_as_it_is(params, carbody):
+    """Prescribed wheelsets (holds that follow the rail: not a hold at the
+    static value) keep the Exudyn items and say why."""
+    m = dv.build_detailed(params, carbody, speed=V230, options={"wheelsets": "prescribed"})
+    assert m.run_mbs is m.mbs and "coordinate constraint" in m._fast.constant_mass
+    prof = dv.detailed_track(m, DEFAULT_TRACK, duration=1.0, seed=3, settle=0.5)
+    res = dv.simulate_detailed(m, 1.0, 1e-3, track_profile=prof, settle=0.5)
+    assert np.isfinite(res.channels["a_centre"]).all() and np.std(res.channels["a_centre"]) > 0
 
 
 def test_rail_values_are_reset_before_every_run(params, carbody):

@@ -50,7 +50,7 @@ def true_reduced_state(model, q=None, q_t=None) -> np.ndarray:
     no single beam coordinate).  Pitch: the reduced models take nose-up
     positive, a rotation about +y (y to the left) is nose-down, so theta = -ry.
     ``q``, ``q_t``: the current coordinates and velocities, if already read."""
-    sd = model.mbs.systemData
+    sd = model.run_mbs.systemData
     q = np.asarray(sd.GetODE2Coordinates() if q is None else q)
     v = np.asarray(sd.GetODE2Coordinates_t() if q_t is None else q_t)
     idx, sign = _true_state_map(model)

@@ -59,11 +59,35 @@ after the static equilibrium:
    equilibrium is found) are deleted: inactive, they still cost Lagrange
    multipliers in every step.
 6. The time integration uses Exudyn's sparse linear solver (EigenSparse).
+7. **A constant mass matrix** (:func:`constant_mass_system`).  Exudyn
+   recomputes the system mass matrix in every step unless every body's is
+   constant (``timeIntegration.reuseConstantMassMatrix``), and an
+   ``ObjectRigidBody`` on a Tait-Bryan node or an FFRF object never is.  The
+   time integration therefore runs a second Exudyn system
+   (:attr:`FastPath.system`, ``DetailedModel.run_mbs``) with the same nodes
+   and coordinates: one ``ObjectGenericODE2``
+
+   .. math:: M_0 \ddot q = Q_0 + F_g - K (q - q_0) - D \dot q
+
+   with :math:`M_0` the whole model's mass matrix at :math:`q_0` and
+   :math:`F_g` the weights, the Hertz contacts of each wheelset as one
+   ``ObjectGenericODE2`` with the exact wheel-point height
+   :math:`z + y_w \sin r_x` (the yaw held), the semi-active force vector,
+   and no constraints: a held coordinate's row is
+   :math:`M_{hh} \ddot q_h = 0`, so it stays exactly at its static value.
+   What this adds to what item 1 neglects: the rigid bodies' mass matrices
+   change with rotations of ~1e-4 rad, and their gyroscopic terms
+   (~omega^2).  The model's own system (:attr:`DetailedModel.mbs`) keeps
+   every element and the static equilibrium (linearisation, element
+   outputs).  A model with an item that this system cannot take (a
+   constraint other than a hold at the static value, a load other than a
+   weight, an active nonlinear element other than the contacts: e.g.
+   prescribed wheelsets, the creep corrections of a varying speed) runs its
+   own system; :attr:`FastPath.constant_mass` says why.
 
 Nonlinear elements (the contacts, anything a build step registers as
-``nonlinear``) stay exact, as do the rigid bodies (linearising them too
-was measured to save nothing); inputs (the semi-active force vector) and
-constraints are untouched.
+``nonlinear``) stay exact; inputs (the semi-active force vector) are
+untouched.
 """
 
 from __future__ import annotations
@@ -137,6 +161,30 @@ class LinearPart:
     elements: tuple
 
 
+def evaluate_rhs(mbs, states):
+    r"""Exudyn's ODE2 right-hand side ``f(q, q_t)`` (``M q_tt = f``) at each
+    ``(q, q_t)`` of ``states`` (rows of the returned array) and the system
+    mass matrix ``M`` at the first; the current state is left at the last."""
+    import exudyn as exu
+    sd, cur = mbs.systemData, exu.ConfigurationType.Current
+    n = len(states[0][0])
+    ss = linearization_settings()
+    solver = exu.MainSolverStatic()
+    with quiet_console():
+        solver.InitializeSolver(mbs, ss)
+        f = np.empty((len(states), n))
+        for k, (q, v) in enumerate(states):
+            sd.SetODE2Coordinates(q, configuration=cur)
+            sd.SetODE2Coordinates_t(v, configuration=cur)
+            if k == 0:
+                solver.ComputeMassMatrix(mbs)
+                M = np.array(solver.GetSystemMassMatrix())[:n, :n]
+            solver.ComputeODE2RHS(mbs)
+            f[k] = np.asarray(solver.GetSystemResidual())[:n]
+        solver.FinalizeSolver(mbs, ss)
+    return f, M
+
+
 def tangent(mbs, q0, v0, step: float = STEP, rate_step: float = RATE_STEP):
     r"""Exudyn's ODE2 right-hand side ``f`` (``M q_tt = f(q, q_t)``) at
     ``(q0, v0)`` and its tangent there, by central differences:
@@ -153,26 +201,13 @@ def tangent(mbs, q0, v0, step: float = STEP, rate_step: float = RATE_STEP):
     f0, K, D, M : numpy.ndarray
     """
     import exudyn as exu
-    sd, cur = mbs.systemData, exu.ConfigurationType.Current
     n = len(q0)
     eye = np.eye(n)
     states = [(q0, v0)]
     states += [(q0 + s * step * eye[j], v0) for j in range(n) for s in (1, -1)]
     states += [(q0, v0 + s * rate_step * eye[j]) for j in range(n) for s in (1, -1)]
-    ss = linearization_settings()
-    solver = exu.MainSolverStatic()
-    with quiet_console():
-        solver.InitializeSolver(mbs, ss)
-        f = np.empty((len(states), n))
-        for k, (q, v) in enumerate(states):
-            sd.SetODE2Coordinates(q, configuration=cur)
-            sd.SetODE2Coordinates_t(v, configuration=cur)
-            if k == 0:
-                solver.ComputeMassMatrix(mbs)
-                M = np.array(solver.GetSystemMassMatrix())[:n, :n]
-            solver.ComputeODE2RHS(mbs)
-            f[k] = np.asarray(solver.GetSystemResidual())[:n]
-        solver.FinalizeSolver(mbs, ss)
+    f, M = evaluate_rhs(mbs, states)
+    sd, cur = mbs.systemData, exu.ConfigurationType.Current
     sd.SetODE2Coordinates(q0, configuration=cur)
     sd.SetODE2Coordinates_t(v0, configuration=cur)
     K = -(f[1:2 * n + 1:2] - f[2:2 * n + 1:2]).T / (2 * step)
@@ -352,6 +387,245 @@ def _symbolic_contact(mbs, z, dz, j: int, inv_G: float, c: float):
                                       itemTypeName="ObjectConnectorCartesianSpringDamper")
 
 
+# ------------------------------------------------------------------ constant mass
+class _NotConstant(Exception):
+    """Why a model cannot run as a constant-mass system (the reason is kept
+    as :attr:`FastPath.constant_mass`)."""
+
+
+def _plain_holds(mbs) -> dict:
+    """``{object: global ODE2 index}`` of the active coordinate holds at the
+    reference (``ObjectConnectorCoordinate`` from a ground node's coordinate,
+    no offset, no user function)."""
+    out = {}
+    for o in range(mbs.systemData.NumberOfObjects()):
+        d = mbs.GetObject(o)
+        if d["objectType"] != "ConnectorCoordinate" or not d["activeConnector"]:
+            continue
+        m0, m1 = (mbs.GetMarker(mk) for mk in d["markerNumbers"])
+        on_ground = m0["markerType"] == "NodeCoordinate" and \
+            mbs.GetNode(m0["nodeNumber"])["nodeType"] == "PointGround"
+        if (not on_ground or d["offset"] != 0.0
+                or d["offsetUserFunction"] != 0 or m1["markerType"] != "NodeCoordinate"):
+            raise _NotConstant(f"object {o} is a coordinate constraint other than a hold")
+        out[o] = mbs.GetNodeODE2Index(m1["nodeNumber"]) + int(m1["coordinate"])
+    return out
+
+
+def _wheels(model, held) -> dict:
+    """The contacts grouped by wheelset node: ``{node: [(axle, y, offset), ...]}``
+    with ``y`` the wheel's lateral position on the wheelset and ``offset`` the
+    contact's vertical offset plus the height of its ground point; checks
+    that each wheel point is ``(0, y, 0)`` on a rigid body (Tait-Bryan node,
+    no reference rotation) whose yaw coordinate ``rz`` is held."""
+    import exudyn as exu
+    mbs = model.mbs
+    out: dict = {}
+    for oh, j in model._fast.contacts:
+        d = mbs.GetObject(oh)
+        m0, m1 = d["markerNumbers"]
+        mk = mbs.GetMarker(m1)
+        body = mbs.GetObject(mk["bodyNumber"]) if mk["markerType"] == "BodyPosition" else {}
+        node = body.get("nodeNumber")
+        x, y, z = (float(c) for c in mk.get("localPosition", (1, 1, 1)))
+        if body.get("objectType") != "RigidBody" or x != 0.0 or z != 0.0 \
+                or mbs.GetNode(node)["nodeType"] != "RigidBodyRxyz" \
+                or np.any(mbs.GetNode(node)["referenceCoordinates"][3:]) \
+                or mbs.GetNodeODE2Index(node) + 5 not in held:
+            raise _NotConstant(f"contact {oh} is not on a wheelset with its yaw held")
+        ground_z = float(mbs.GetMarkerOutput(m0, exu.OutputVariableType.Position)[2])
+        out.setdefault(int(node), []).append((j, y, float(d["offset"][2]) + ground_z))
+    return out
+
+
+def _wheelset_contact_force(vectors, j, wheels, z_ref, inv_G, c, free):
+    r"""The Hertz contacts of one wheelset as an ``ObjectGenericODE2``
+    ``forceUserFunction`` (symbolic) on its node ``(x, y, z, rx, ry, rz)``.
+
+    With the yaw held at ``rz = 0`` the wheel point ``(0, y_w, 0)`` of
+    ``R = R_x(r_x) R_y(r_y) R_z(r_z)`` is at the height and vertical speed
+
+    .. math:: z_w = z_{ref} + z + y_w \sin r_x, \qquad
+              \dot z_w = \dot z + y_w \cos r_x\, \dot r_x
+
+    (exact for any pitch ``r_y``), compressed by
+    :math:`\delta = z_r - (z_w - o)` (``o`` the contact element's offset
+    plus the height of its ground point),
+    and the force :math:`P(\delta, \dot\delta)` of :func:`hertz_law` acts
+    on the generalised coordinates as :math:`Q_z = \sum P`,
+    :math:`Q_{r_x} = \cos r_x \sum y_w P`; its moment about the held yaw
+    is the hold's (entries of held coordinates are zero: ``free``).
+    """
+    import exudyn as exu
+    esym = exu.symbolic
+    z, dz = vectors
+    zero = esym.Real(0.0)
+
+    def forceUserFunction(mbs, t, itemNumber, q, q_t):
+        s_x, c_x = esym.sin(q[3]), esym.cos(q[3])
+        P = [hertz_law(z[j] - (z_ref + q[2] + y * s_x - o), dz[j] - (q_t[2] + y * c_x * q_t[3]),
+                       inv_G, c, esym.IfThenElse, esym.max, zero) for y, o in wheels]
+        F, T = P[0], wheels[0][0] * P[0]
+        for (y, _), p in zip(wheels[1:], P[1:]):
+            F, T = F + p, T + y * p
+        Q = [0.0, 0.0, F, c_x * T, 0.0, 0.0]
+        return [Q[k] if free[k] else 0.0 for k in range(6)]
+    return forceUserFunction
+
+
+def _record_generic(mbs, function, item):
+    """``CreateSymbolicUserFunction`` for the ``forceUserFunction`` of the
+    6-coordinate ``ObjectGenericODE2`` ``item``: Exudyn 1.13.6 records its
+    ``q``, ``q_t`` as empty symbolic Vectors (indexing them fails while
+    recording), so the recording gets Vectors of length 6 (the values are
+    the object's coordinates when it is evaluated)."""
+    import exudyn as exu
+    from exudyn.advancedUtilities import CreateSymbolicUserFunction
+    plain = exu.symbolic.Vector
+
+    def vector(*args):
+        if len(args) == 2 and isinstance(args[0], str) and len(args[1]) == 0:
+            return plain(args[0], [0.0] * 6)
+        return plain(*args)
+    exu.symbolic.Vector = vector
+    try:
+        return CreateSymbolicUserFunction(mbs, function, "forceUserFunction", itemIndex=item)
+    finally:
+        exu.symbolic.Vector = plain
+
+
+#: object types whose mass the constant-mass system takes at the static
+#: equilibrium (their forces: the linear part, the loads, the contacts)
+MASS_OBJECTS = ("RigidBody", "FFRFreducedOrder", "Mass1D")
+
+
+def constant_mass_system(model, lin: LinearPart):
+    r"""The fast path's model as a second Exudyn system whose mass matrix is
+    constant, so that Exudyn computes it once per run
+    (``timeIntegration.reuseConstantMassMatrix``).
+
+    Exudyn recomputes the system mass matrix in every step unless every body
+    has a constant one, which an ``ObjectRigidBody`` on a Tait-Bryan node and
+    the FFRF object never have.  The second system has the same nodes (the
+    same ODE2 coordinates, in the same order) and
+
+    - one ``ObjectGenericODE2``:
+      :math:`M_0 \ddot q = Q_0 + F_g - K (q - q_0) - D \dot q` with
+      :math:`M_0` the whole system's mass matrix at the static equilibrium
+      :math:`q_0` (rigid bodies, the car-body, the linear part, the Maxwell
+      nodes), :math:`F_g` the loads' generalised force there (the weights:
+      Exudyn's right-hand side with the loads on minus off) and Q0, K, D
+      those of the linear part;
+    - the Hertz contacts, one ``ObjectGenericODE2`` per wheelset with the
+      exact wheel-point kinematics (:func:`_wheelset_contact_force`);
+    - the semi-active force vector (a copy);
+    - no constraints: a held coordinate :math:`q_h` (``Builder.hold``) gets
+      the row :math:`M_{hh} \ddot q_h = 0` (its rows of M, K, D and its
+      force zeroed, its diagonal mass kept), so that it stays exactly at
+      its static value, as the hold keeps it; what the hold's Lagrange
+      multiplier carried (the reaction) is not needed.
+
+    What this leaves out is what the fast path's linear part already leaves
+    out: the change of the rigid bodies' mass matrices with their rotations
+    (~1e-4 rad) and their gyroscopic terms (~omega^2).
+
+    Returns
+    -------
+    (SystemContainer, MainSystem, damper object or None) ; raises
+    :class:`_NotConstant` naming the item that it cannot take (a constraint
+    other than a hold, a load other than a weight, a nonlinear element
+    other than the contacts, ...): the model then runs as it is.
+    """
+    import exudyn as exu
+    import exudyn.itemInterface as eii
+    mbs, fast = model.mbs, model._fast
+    sd = mbs.systemData
+    held = _plain_holds(mbs)
+    holds = set(held.values())
+    own = {int(fast.linear_object), int(model.objects["ground"])} | {int(o) for o, _ in fast.contacts}
+    if model.semi_active:
+        own.add(int(model._damper_object))
+    for o in range(sd.NumberOfObjects()):
+        d = mbs.GetObject(o)
+        if o in own or o in held or not d.get("activeConnector", True):
+            continue
+        if d["objectType"] not in MASS_OBJECTS or d.get("forceUserFunction", 0) != 0 \
+                or d.get("computeFFRFterms", False):
+            raise _NotConstant(f"object {o} ({d['objectType']}) is not a body without forces")
+    for k in range(sd.NumberOfLoads()):
+        load = mbs.GetLoad(k)
+        body = mbs.GetObject(mbs.GetMarker(load["markerNumber"]).get("bodyNumber", 0))
+        weight = load["loadType"] == "MassProportional" and body["objectType"] == "RigidBody" \
+            and not np.any(body["centerOfMass"])
+        if not (weight or (load["loadType"] == "MassProportional" and not np.any(load["loadVector"]))):
+            raise _NotConstant(f"load {k} is not the weight of a rigid body")
+    wheels = _wheels(model, holds)
+    q0, v0, _ = _state(sd)
+    (f_on,), M = evaluate_rhs(mbs, [(q0, v0)])
+    vectors = [mbs.GetLoad(k)["loadVector"] for k in range(sd.NumberOfLoads())]
+    for k in range(sd.NumberOfLoads()):
+        mbs.SetLoadParameter(k, "loadVector", [0.0, 0.0, 0.0])
+    try:
+        (f_off,), _ = evaluate_rhs(mbs, [(q0, v0)])
+    finally:
+        for k, vec in enumerate(vectors):
+            mbs.SetLoadParameter(k, "loadVector", list(vec))
+        sd.SetODE2Coordinates(q0, configuration=exu.ConfigurationType.Current)
+    force = lin.force + lin.K @ lin.q0 + (f_on - f_off)
+    M[np.abs(M) <= DROP_BELOW * np.abs(M).max()] = 0.0
+    K, D = lin.K.tolil(), lin.D.tolil()
+    for h in holds:
+        m_hh = M[h, h]
+        M[h, :] = 0.0
+        M[h, h] = m_hh
+        K[h, :] = 0.0
+        D[h, :] = 0.0
+        force[h] = 0.0
+    SC = exu.SystemContainer()
+    new = SC.AddSystem()
+    for i in range(sd.NumberOfNodes()):
+        new.AddNode(dict(mbs.GetNode(i)))
+    new.AddObject(eii.ObjectGround())
+    n = sd.NumberOfNodes()
+    containers = []
+    for A in (M, K, D):
+        mc = exu.MatrixContainer()
+        mc.SetWithSparseMatrix(sps.csr_matrix(A))
+        containers.append(mc)
+    new.AddObject(eii.ObjectGenericODE2(
+        nodeNumbers=list(range(1, n)), massMatrix=containers[0], stiffnessMatrix=containers[1],
+        dampingMatrix=containers[2], forceVector=[float(x) for x in force]))
+    law = model.contact_law
+    zero6 = exu.MatrixContainer()
+    zero6.SetWithDenseMatrix(np.zeros((6, 6)))
+    for node, ws in wheels.items():
+        axles = {j for j, _, _ in ws}
+        if len(axles) != 1:
+            raise _NotConstant(f"the wheels of node {node} read different axles' rails")
+        o = new.AddObject(eii.ObjectGenericODE2(nodeNumbers=[node], massMatrix=zero6,
+                                                stiffnessMatrix=zero6, dampingMatrix=zero6,
+                                                forceVector=[0.0] * 6))
+        i0 = mbs.GetNodeODE2Index(node)
+        free = [i0 + k not in holds for k in range(6)]
+        uf = _record_generic(new, _wheelset_contact_force(
+            fast._vectors, axles.pop(), [(y, off) for _, y, off in ws],
+            float(mbs.GetNode(node)["referenceCoordinates"][2]), 1.0 / law["G"],
+            law["c_contact"], free), o)
+        new.SetObjectParameter(o, "forceUserFunction", uf)
+        fast._symbolic.append(uf)
+    damper = None
+    if model.semi_active:
+        d = mbs.GetObject(model._damper_object)
+        damper = new.AddObject(eii.ObjectGenericODE2(nodeNumbers=[int(k) for k in d["nodeNumbers"]],
+                                                     forceVector=list(d["forceVector"])))
+    new.Assemble()
+    nsd = new.systemData
+    for conf in (exu.ConfigurationType.Initial, exu.ConfigurationType.Current):
+        nsd.SetODE2Coordinates(q0, configuration=conf)
+        nsd.SetODE2Coordinates_t(v0, configuration=conf)
+    return SC, new, damper
+
+
 # ------------------------------------------------------------------ the log
 class StepLog:
     """End-of-step outputs ``y = G_q q + G_v q_t + G_a q_tt + y0``, recorded
@@ -404,6 +678,12 @@ class FastPath:
     linear_object : int
         The ``ObjectGenericODE2``.
     contacts : list of (object, axle)
+    system : exudyn.MainSystem or None
+        The constant-mass system that the time integration runs
+        (:func:`constant_mass_system`; ``DetailedModel.run_mbs``), None if
+        the model has an item it cannot take.
+    constant_mass : str
+        ``"on"``, or why the model runs as it is (the item it cannot take).
     """
 
     def __init__(self, linear, linear_object, contacts, rail_vectors, symbolic, log, outputs):
@@ -414,6 +694,8 @@ class FastPath:
         self._symbolic = symbolic          # keeps the expression trees alive
         self.log = log
         self._outputs = outputs            # sensor name -> (kind, row, factor)
+        self.system, self._container, self.constant_mass = None, None, "not built"
+        self.damper_object = None          # the semi-active force vector in ``system``
 
     def set_rail(self, rail, t: float) -> None:
         """Rail level and rate under each axle at ``t`` into the Vectors."""
@@ -436,6 +718,18 @@ class FastPath:
         z, dz = rail.levels(t1)
         self._set_z(z)
         self._set_dz(dz)
+
+    def route_dampers(self, model, running: bool) -> None:
+        """``set_damper_forces`` into :attr:`system` while it runs
+        (``running``), else into the model's own system, with the force
+        vector set last copied over (the analyses of ``model.mbs``, e.g. the
+        input matrices of the linear plant, read it there)."""
+        if self.damper_object is None:
+            return
+        own, run = (model.mbs, model._damper_object), (self.system, self.damper_object)
+        (src, i), (dst, j) = (own, run) if running else (run, own)
+        dst.SetObjectParameter(j, "forceVector", src.GetObjectParameter(i, "forceVector"))
+        model._damper_sink = run if running else None
 
     def finish(self, sd, rail) -> None:
         """After the solve: the state at its end into the log; the rail
@@ -540,5 +834,11 @@ def apply_fast_path(model) -> FastPath:
     model.elements["linear_part"] = Element("linear_part", LINEAR_SET, "fast_path", (int(o_lin),))
     part.elements.append("linear_part")
     model._fast = fast
+    try:
+        fast._container, fast.system, damper = constant_mass_system(model, lin)
+    except _NotConstant as why:
+        fast.constant_mass = str(why)
+    else:
+        fast.constant_mass, fast.damper_object = "on", damper
     fast.set_rail(model._rail, 0.0)
     return fast

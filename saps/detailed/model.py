@@ -113,6 +113,7 @@ class DetailedModel:
     _damper_map: Any = field(default=None, repr=False)
     _damper_map_sum: Any = field(default=None, repr=False)    # _damper_map and a row of ones
     _damper_object: Any = field(default=None, repr=False)     # the semi-active force vector
+    _damper_sink: Any = field(default=None, repr=False)       # (system, object) in a fast run
     # the fast path (saps.detailed.fastpath.FastPath), None on the reference path
     _fast: Any = field(default=None, repr=False)
     #: during Exudyn's pre-step: ``(q, q_t, q_tt)`` at the start of the step,
@@ -159,8 +160,18 @@ class DetailedModel:
                                  allowed="one of model.coords") from None
 
     def q(self):
-        """Current ODE2 coordinates (displacements from the reference)."""
-        return np.asarray(self.mbs.systemData.GetODE2Coordinates())
+        """Current ODE2 coordinates (displacements from the reference) of
+        :attr:`run_mbs`."""
+        return np.asarray(self.run_mbs.systemData.GetODE2Coordinates())
+
+    @property
+    def run_mbs(self):
+        """The Exudyn system that the time integration runs: on the fast path
+        its constant-mass system (:func:`saps.detailed.fastpath.constant_mass_system`;
+        same nodes and coordinates), else :attr:`mbs`.  :attr:`mbs` keeps every
+        element and the static equilibrium (linearisation, element outputs)."""
+        fast = self._fast
+        return self.mbs if fast is None or fast.system is None else fast.system
 
     def point_map(self, body: str, local) -> np.ndarray:
         """3 x n map from the coordinates (or their derivatives) to the small
@@ -215,7 +226,7 @@ class DetailedModel:
         read once by the solver, :attr:`step_state`)."""
         if self.step_state is not None:
             return self.step_state
-        sd = self.mbs.systemData
+        sd = self.run_mbs.systemData
         return (np.asarray(sd.GetODE2Coordinates()), np.asarray(sd.GetODE2Coordinates_t()),
                 np.asarray(sd.GetODE2Coordinates_tt()))
 
@@ -246,7 +257,8 @@ class DetailedModel:
         if Q is None or not math.isfinite(Q[-1]):
             raise SapsInputError("need one finite force per damper", key="forces",
                                  value=f.tolist(), allowed=f"{len(self.dampers)} finite values")
-        self.mbs.SetObjectParameter(self._damper_object, "forceVector", Q[:-1])
+        mbs, o = self._damper_sink or (self.mbs, self._damper_object)
+        mbs.SetObjectParameter(o, "forceVector", Q[:-1])
         self._damper_force = f
 
     def damper_forces(self) -> np.ndarray:

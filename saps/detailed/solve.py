@@ -229,7 +229,7 @@ def _solve(model, ss, step_hook, speed_profile=None):
     (:meth:`saps.detailed.fastpath.FastPath.pre_step`).
     """
     import exudyn as exu
-    mbs = model.mbs
+    mbs = model.run_mbs
     sd = mbs.systemData
     # the damper forces set at each step: the hook's record of them, or one here
     hook_log = getattr(step_hook, "force_log", None) if model.semi_active else None
@@ -274,6 +274,8 @@ def _solve(model, ss, step_hook, speed_profile=None):
     else:
         mbs.SetPreStepUserFunction(0)
     error = None
+    if fast is not None:
+        fast.route_dampers(model, True)       # the hook's forces into the system that runs
     with quiet_console():
         try:
             ok = mbs.SolveDynamic(ss, solverType=exu.DynamicSolverType.GeneralizedAlpha)
@@ -281,6 +283,8 @@ def _solve(model, ss, step_hook, speed_profile=None):
             ok, error = False, str(exc).strip().splitlines()[0] if str(exc).strip() else "error"
         finally:
             mbs.SetPreStepUserFunction(0)     # the closure holds the model: drop it
+            if fast is not None:
+                fast.route_dampers(model, False)
     if fast is not None:
         fast.finish(sd, rail)
     if hook_error:
