@@ -336,7 +336,9 @@ def _match_bending_frequency(params, cfg, model, settings, masses, exclude):
     reference model is the one wanted, that solution rescaled (else None)."""
     method, n_modes, converter = settings["method"], settings["n_modes"], settings["converter"]
     reuse = converter == "rigid" and method == "free-free" and n_modes is not None
-    ref = model if converter == "rigid" else build_carbody_fe(params, cfg, converter="rigid")
+    # (the same mesh with the converter added rigidly: identical K and M to
+    # build_carbody_fe(converter="rigid"), without meshing and assembling again)
+    ref = model if converter == "rigid" else _with_rigid_converter(model, params, cfg)
     sol = solve_modes(ref.K, ref.M, n_modes=max(n_modes or 0, 8) if reuse else 8)
     cl = classify_modes(ref.nodes, sol[1], masses=masses,
                         frequencies=np.sqrt(sol[0]) / (2 * np.pi), exclude=exclude)
