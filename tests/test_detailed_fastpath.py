@@ -126,6 +126,7 @@ def test_one_newton_step_per_time_step_follows_the_iterated_solution(params, car
                     for m in ("auto", "iterate")}
             assert runs["auto"].meta["newton"] == "one-step"
             assert runs["iterate"].meta["newton"] == "iterate"
+            assert runs["auto"].meta["constant_mass"] == "on"
             assert not np.array_equal(runs["auto"].channels["a_centre"],
                                       runs["iterate"].channels["a_centre"])
             for pos in ("front", "centre", "rear"):
@@ -449,6 +450,7 @@ def test_a_model_the_constant_mass_system_cannot_take_runs_as_it_is(params, carb
     prof = dv.detailed_track(m, DEFAULT_TRACK, duration=1.0, seed=3, settle=0.5)
     res = dv.simulate_detailed(m, 1.0, 1e-3, track_profile=prof, settle=0.5)
     assert np.isfinite(res.channels["a_centre"]).all() and np.std(res.channels["a_centre"]) > 0
+    assert res.meta["constant_mass"] == m._fast.constant_mass     # the run says why
 
 
 def test_rail_values_are_reset_before_every_run(params, carbody):

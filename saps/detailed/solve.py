@@ -166,6 +166,9 @@ def simulate_detailed(model: DetailedModel, duration: float, dt: float = 1e-3, *
     res = _result(model, t, ch, loss, profile, step_hook, duration=float(duration), dt=dt,
                   settle=float(settle), T=T, n_steps=n_steps, wall=wall)
     res.meta["newton"] = newton
+    # which system ran: the fast path's constant-mass one ("on"), or why not
+    res.meta["constant_mass"] = "reference path" if model._fast is None else \
+        model._fast.constant_mass
     return res
 
 
