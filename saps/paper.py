@@ -175,9 +175,9 @@ def run_paper(out: Path, *, plant: str = "detailed", duration: float = 60.0, see
     try:
         _modes_products(out, params, plant)
         summary, n_cases = _paper_sweeps(out, studies, cases, plant=plant, duration=duration,
-                                       seeds=seeds, track=track, dt=dt, jobs=jobs,
-                                       scheduler=scheduler, vehicle=vehicle, params=params,
-                                       progress=progress)
+                                         seeds=seeds, track=track, dt=dt, jobs=jobs,
+                                         scheduler=scheduler, vehicle=vehicle, params=params,
+                                         progress=progress)
         if side is not None:
             atomic_write_json(cal_file, side.result())
     finally:
