@@ -648,6 +648,7 @@ def run_sweep(cases: Iterable[Case], store: ResultStore | str | Path, *, vehicle
         first = set().union(*(ids for ids, _ in waiting))
         todo = [x for x in todo if x[0] in first] + [x for x in todo if x[0] not in first]
         errors = []
+        bar = None
 
         def follow() -> list:
             """The ``(id, case)`` of every follow-up whose sources are all stored."""
@@ -670,18 +671,19 @@ def run_sweep(cases: Iterable[Case], store: ResultStore | str | Path, *, vehicle
                                          extra=description)
                 summary.total += len(added)
                 new += to_run(added.items())
-            if new:
-                summary.remaining += len(new)
+            summary.remaining += len(new)
+            if new and bar is not None:
                 bar.total += len(new)
                 bar.refresh()
             return new
 
+        todo += follow()                       # (sources already stored)
         if scheduler is not None:
             summary.backend = "dask"
         else:
-            # (follow-ups may add cases: then the workers are not capped by todo)
-            summary.jobs = max(1, min(jobs or _default_jobs(),
-                                      len(todo) + (summary.total if follow_ups else 0) or 1))
+            summary.jobs = jobs or _default_jobs()
+            if not first:          # no more workers than jobs (unless follow-ups will come)
+                summary.jobs = max(1, min(summary.jobs, len(todo) or 1))
             summary.backend = "inline" if summary.jobs == 1 else "processes"
         bar = _progress_bar(len(todo), progress,
                             f"saps sweep ({summary.skipped} of {summary.total} already done)"
@@ -707,7 +709,6 @@ def run_sweep(cases: Iterable[Case], store: ResultStore | str | Path, *, vehicle
                 bar.set_postfix_str(f"{summary.failed} failed")
             bar.update(1)
 
-        todo += follow()                       # (sources already stored)
         try:
             with interrupts.installed():
                 if scheduler is not None:
