@@ -5,6 +5,10 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse.linalg as spla
 
+#: flexible modes of the first Lanczos run when all up to f_max are asked for
+FIRST_GUESS = 20
+
+
 def _v0(n):
     return np.random.default_rng(12345).standard_normal(n)
 
@@ -53,9 +57,13 @@ def solve_modes(K, M, n_modes=None, f_max=30.0, n_rigid=6, shift_hz=1.0):
     N = K.shape[0]
     shift = -(2 * np.pi * shift_hz) ** 2
     op = _factor(K, M, shift)
-    # each restart of ARPACK costs as much as the first run; 12 flexible modes
-    # cover the default car-body up to 30 Hz (10-11 modes)
-    k = (n_modes if n_modes is not None else 12) + n_rigid
+    # each restart of ARPACK costs as much as the first run (a new Lanczos
+    # basis), so the first guess should reach f_max: 20 flexible modes cover
+    # the default car-body, which has 15 below 30 Hz with the converter
+    # elastic or rigid (the next at 30.05 and 30.9 Hz).  Measured, one core:
+    # the 12 of before ended at 24.7 Hz, 4.5 s for nothing before the 7.4 s
+    # run with 22
+    k = (n_modes if n_modes is not None else FIRST_GUESS) + n_rigid
     while True:
         k = min(k, N - 2)
         ncv = min(N - 1, max(3 * k, 30))
