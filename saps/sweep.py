@@ -458,9 +458,43 @@ def _single_threaded_children():
             os.environ.pop(k, None)
 
 
+#: glibc's mallopt parameters (malloc.h) and the environment that sets them
+_M_TRIM_THRESHOLD, _M_MMAP_MAX = -1, -4
+MALLOC_VARIABLES = ("GLIBC_TUNABLES", "MALLOC_TRIM_THRESHOLD_", "MALLOC_MMAP_MAX_")
+
+
+def keep_freed_memory() -> bool:
+    """Let this process's allocator keep the memory it frees, for its next
+    allocations (glibc: every block from the heap, ``M_MMAP_MAX = 0``, and
+    the heap kept up to ``M_TRIM_THRESHOLD`` = 2^31 - 1 B free); True if set.
+
+    A worker allocates and frees the same large arrays case after case
+    (a batch of fault cases: ~40 MB per case).  By default glibc maps each
+    block over 32 MB afresh and unmaps it when freed, so every case
+    touches new pages; on a virtual machine that hands freed memory back
+    to its host, a new page costs tens of microseconds (measured here: a
+    fresh 400 MB array written in 1.6-4.0 s, the same size again at once
+    0.09 s).  The memory a worker keeps is its largest case's (batch's).
+    Measured, the 150 MR fault cases of the paper study in 8 batches, 2
+    workers: 78.1 s wall by default, 58.6 s with the memory kept, the same
+    metrics stored (``benchmarks/sweep_memory.py --repeat 2``, best of 2).  Not on other C libraries, nor when
+    the user's environment sets the allocator (:data:`MALLOC_VARIABLES`)."""
+    if not sys.platform.startswith("linux") or any(k in os.environ for k in MALLOC_VARIABLES):
+        return False
+    import ctypes
+    try:
+        mallopt = ctypes.CDLL(None).mallopt
+    except (OSError, AttributeError):              # not glibc (musl has no mallopt)
+        return False
+    mallopt.argtypes, mallopt.restype = (ctypes.c_int, ctypes.c_int), ctypes.c_int
+    # (mallopt takes an int: 2^31 - 1 B is more than a worker frees at once)
+    return bool(mallopt(_M_TRIM_THRESHOLD, 2**31 - 1) and mallopt(_M_MMAP_MAX, 0))
+
+
 def _worker_init():
     # Ctrl-C goes to the whole process group: only the parent handles it
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    keep_freed_memory()
 
 
 class SideJob:

@@ -441,3 +441,52 @@ def test_follow_ups_join_the_sweep_once_their_sources_are_stored(tmp_path, jobs)
     with pytest.raises(ValueError, match="no table"):
         run_sweep(more, store, jobs=jobs, progress=False, follow_ups=[(more[:1], broken)])
     assert all(store.state(case_id(c, DIGEST))[0] == "ok" for c in more)
+
+
+# ------------------------------------------------------------------ worker memory
+MALLINFO_SCRIPT = """
+import ctypes, sys
+import numpy as np
+class Info(ctypes.Structure):          # glibc's struct mallinfo2 (malloc.h)
+    _fields_ = [(n, ctypes.c_size_t) for n in ("arena", "ordblks", "smblks", "hblks",
+                "hblkhd", "usmblks", "fsmblks", "uordblks", "fordblks", "keepcost")]
+libc = ctypes.CDLL(None)
+libc.mallinfo2.restype = Info
+from saps.sweep import keep_freed_memory
+kept = keep_freed_memory() if sys.argv[1] == "call" else None
+a = libc.mallinfo2()
+x = np.ones(8 * 2**20)                 # 64 MiB: glibc maps it afresh by default
+b = libc.mallinfo2()
+del x
+c = libc.mallinfo2()
+print(kept, b.hblkhd - a.hblkhd, b.arena - a.arena, c.arena - a.arena)
+"""
+
+
+def _mallinfo(call: bool, **env):
+    """(what keep_freed_memory returned, bytes newly mapped, heap growth, heap
+    after the free) in a fresh process, the allocator variables of this one
+    left out and ``env`` added."""
+    clean = {k: v for k, v in os.environ.items() if not k.startswith(("GLIBC_", "MALLOC_"))}
+    r = subprocess.run([sys.executable, "-c", MALLINFO_SCRIPT, "call" if call else "no"],
+                       capture_output=True, text=True, env={**clean, **env}, timeout=120)
+    assert r.returncode == 0, r.stderr
+    kept, mapped, arena, after = r.stdout.split()
+    return kept, int(mapped), int(arena), int(after)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's allocator")
+def test_workers_keep_the_memory_they_free():
+    """keep_freed_memory (called in every worker) puts a 64 MiB array on the heap
+    instead of a fresh mapping, and the heap keeps it after it is freed (glibc's
+    own counters, mallinfo2); without the call glibc maps and unmaps it; with
+    the allocator set by the user's environment the call leaves it alone."""
+    size = 8 * 2**20 * 8
+    kept, mapped, arena, after = _mallinfo(True)
+    assert kept == "True"
+    # from the heap (which grows by it, less what it had free), kept after the free
+    assert mapped < size // 100 and arena > size // 2 and after == arena
+    kept, mapped, arena, after = _mallinfo(False)
+    assert mapped >= size and arena < size // 100
+    kept, mapped, _, _ = _mallinfo(True, GLIBC_TUNABLES="glibc.malloc.mmap_max=65536")
+    assert kept == "False" and mapped >= size
