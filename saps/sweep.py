@@ -877,8 +877,9 @@ def _run_dask(todo, params, digest, scheduler, done, summary):
     try:
         from distributed import Client, as_completed
     except ImportError:
-        raise SapsInputError("the Dask path needs the 'distributed' package",
-                             key="scheduler", allowed="pip install distributed") from None
+        raise SapsInputError("the Dask path needs the 'distributed' package (the cluster "
+                             "extra)", key="scheduler", value=str(scheduler),
+                             allowed="pip install 'saps[cluster]'") from None
     own = not hasattr(scheduler, "submit")
     if own:
         try:

@@ -286,6 +286,15 @@ def test_unreachable_scheduler_is_a_clear_error(tmp_path):
                       progress=False)
 
 
+def test_scheduler_without_distributed_names_the_extra(tmp_path, monkeypatch):
+    """``make main`` installs no Dask (the cluster extra): --scheduler then says
+    what to install instead of a traceback."""
+    monkeypatch.setitem(sys.modules, "distributed", None)      # import -> ImportError
+    with pytest.raises(SapsInputError, match=r"saps\[cluster\]"):
+        run_sweep([Case(duration=SHORT)], tmp_path, scheduler="tcp://127.0.0.1:8786",
+                  progress=False)
+
+
 # ------------------------------------------------------------------ results listing
 def test_results_lists_done_failed_missing_and_corrupt_cases(tmp_path):
     cases = expand_cases(["coupling"], [200, 230, 260], ["passive"], duration=SHORT)
