@@ -231,6 +231,29 @@ class Recorder:
         self._record_each(row, values)
         self.times.append(t)
 
+    @classmethod
+    def from_arrays(cls, times, **arrays) -> "Recorder":
+        """A recorder holding ``arrays`` (one row per time of ``times``, every
+        name the same number of rows) as if each row had been recorded: made
+        after a run from what it recorded in another form."""
+        rec = cls()
+        times = [float(t) for t in times]
+        n = len(times)
+        if not n:
+            return rec
+        rows = {k: np.asarray(v, float).reshape(n, -1) for k, v in arrays.items()}
+        rec._layout({k: np.zeros(np.shape(v)[1:]) for k, v in arrays.items()})
+        flat = np.concatenate(list(rows.values()), axis=1)
+        rec._blocks = [rec._block]
+        for b0 in range(0, n, RECORD_BLOCK):
+            if b0:
+                rec._block = np.empty_like(rec._block)
+                rec._blocks.append(rec._block)
+            part = flat[b0:b0 + RECORD_BLOCK]
+            rec._block[:len(part)] = part
+        rec.times = times
+        return rec
+
     def _layout(self, values):
         """The columns of each name, from the first sample."""
         cols, k = {}, 0

@@ -141,3 +141,44 @@ def test_tuner_on_the_detailed_plant_scores_detailed_runs(p):
     assert ev.ratio_centre == pytest.approx(sa["centre"] / ref["centre"], rel=1e-9)
     with pytest.raises(SapsInputError):
         Tuner(p, TuneSettings(model="detailed", design_model="detailed"))
+
+
+def test_the_stepped_law_runs_the_controller_as_its_step_object(p, monkeypatch):
+    """The hook steps an LQG on the ideal dampers as its linear law
+    (saps.stepped_law.SteppedLaw, records made from z_k after the run); the
+    same run with the controller's own step must give every channel within
+    rounding (1e-9 of the channel's spread), and leave the controller in the
+    same state."""
+    from saps.detailed import closed_loop
+    d = design_lqg(p, resolve_controller("Q2"), name="Q2")
+    s = RunSettings(model="detailed", speed=230 / 3.6, duration=5.0, seed=4)
+
+    class StepObject(closed_loop.SampledSAPSHook):
+        def __init__(self, *a, **k):
+            super().__init__(*a, **k)
+            self.law = None
+
+    runs, hooks = [], []
+    for hook in (closed_loop.SampledSAPSHook, StepObject):
+        class Kept(hook):
+            def __init__(self, *a, **k):
+                super().__init__(*a, **k)
+                hooks.append(self)
+        monkeypatch.setattr(closed_loop, "SampledSAPSHook", Kept)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            runs.append(closed_loop.simulate_detailed_case(p, s, design=d, settle=0.5))
+    law, obj = runs
+    assert hooks[0].law is not None and hooks[1].law is None
+    F = np.array([law.channels[f"damper{k}_force"] for k in range(1, 9)])
+    v = np.array([law.channels[f"damper{k}_velocity"] for k in range(1, 9)])
+    assert np.abs(F).max() > 100.0 and np.mean(np.abs(F) < 1e-6) < 0.5   # clipped, not zero
+    assert np.mean(F * v < -1e-9) > 0.5
+    assert set(law.channels) == set(obj.channels)
+    for name, x in obj.channels.items():
+        spread = max(np.std(x), 1e-300)
+        assert np.max(np.abs(law.channels[name] - x)) <= 1e-9 * spread, name
+    c_law, c_obj = hooks[0].c, hooks[1].c
+    for a, b in ((c_law.lqg.x, c_obj.lqg.x), (c_law.u, c_obj.u),
+                 (c_law.dampers.force, c_obj.dampers.force)):
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9 * np.abs(b).max())

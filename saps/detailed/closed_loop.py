@@ -76,20 +76,36 @@ class SampledSAPSHook:
     the damper forces set, ``force``.  That makes :attr:`rec` the run's force
     log too (:attr:`force_log`, see ``step_hook`` of
     :func:`saps.detailed.solve.simulate_detailed`): one record per step.
+
+    A controller whose law is linear up to Eq. 2 on the ideal semi-active
+    dampers (:func:`saps.linear_controller.linear_law`: no faults, no MR
+    damper, no speed schedule) is stepped as that law
+    (:class:`saps.stepped_law.SteppedLaw`: two products and a clip per
+    sample instead of the step object's dozen array calls), and each sample
+    records only the law's vector ``z_k``, from which :attr:`rec` makes the
+    other names after the run; the controller is left in the state its own
+    steps would have left it (:meth:`SteppedLaw.finish`).  The same numbers
+    to the rounding of the order of the sums (``tests/test_detailed_closed_loop.py``).
     """
 
     def __init__(self, controller: SAPSController, h: float, sensor_noise: float = 0.0,
                  seed: int = 1, speed_profile=None):
-        from ..linear_controller import estimate_view
+        from ..linear_controller import estimate_view, linear_law
         self.c, self.h = controller, h
         # a varying-speed run: a scheduled controller follows v(t) at each sample
         self.speed_profile = speed_profile if hasattr(controller, "set_speed") else None
         self.estimate_names, self._estimate = estimate_view(controller)
+        law = linear_law(controller) if self.speed_profile is None else None
+        self.law = None
+        if law is not None:
+            from ..stepped_law import SteppedLaw
+            self.law = SteppedLaw(law)
         self.next_t = 0.0
         self._early = 1e-9 * h                   # a sampling instant within this is due
         self.noise = sensor_noise
         self.rng = np.random.default_rng([seed, 7919])
-        self.rec = Recorder()
+        self._rec = Recorder()                   # the law's z_k per sample (or every name)
+        self._made = None                        # (samples, rec made from z) of the law
 
     def __call__(self, t, model):
         if t + self._early < self.next_t:
@@ -100,15 +116,38 @@ class SampledSAPSHook:
         ys = model.measurements(q_tt)
         if self.noise > 0:
             ys = ys + self.noise * self.rng.standard_normal(ys.shape)
-        c = self.c
-        f = c.step(ys, model.damper_speeds(q_t))
-        model.set_damper_forces(f)
         idx = _true_state_map(model)[0]
-        self.rec.record(t, u_ref=c.uref, f_demand=c.dampers.demand, x_hat=self._estimate(),
-                        q=q[idx], v=q_t[idx], force=f)
+        law = self.law
+        if law is not None:
+            f = law.step(ys, model.damper_speeds(q_t))
+            model.set_damper_forces(f)
+            self._rec.record(t, z=law.z, q=q[idx], v=q_t[idx], force=f)
+        else:
+            c = self.c
+            f = c.step(ys, model.damper_speeds(q_t))
+            model.set_damper_forces(f)
+            self._rec.record(t, u_ref=c.uref, f_demand=c.dampers.demand, x_hat=self._estimate(),
+                             q=q[idx], v=q_t[idx], force=f)
         # the first sampling instant after t (also after a step-size cut)
         h = self.h
         self.next_t += h * (math.floor((t - self.next_t) / h + 1e-9) + 1)
+
+    @property
+    def rec(self) -> Recorder:
+        """The record of every sample (for a stepped law: made from its
+        ``z_k`` rows when asked, after the run)."""
+        raw = self._rec
+        if self.law is None or not len(raw):
+            return raw
+        if self._made is None or self._made[0] != len(raw):
+            out = self.law.outputs(raw.array("z"))
+            n = len(raw)
+            self._made = (n, Recorder.from_arrays(
+                raw.times, u_ref=out["u_ref"], f_demand=out["demand"],
+                x_hat=out.get("estimate", np.zeros((n, 0))), q=raw.array("q"),
+                v=raw.array("v"), force=raw.array("force")))         # (as set, to the bit)
+            self.law.finish()
+        return self._made[1]
 
     @property
     def force_log(self):
@@ -119,9 +158,10 @@ class SampledSAPSHook:
     def true_states(self, model) -> np.ndarray:
         """:func:`true_reduced_state` at every sample (rows), from the raw record."""
         idx, sign = _true_state_map(model)
-        if not len(self.rec):
+        rec = self.rec
+        if not len(rec):
             return np.full((0, 2 * len(idx) + 2), np.nan)
-        return _reduced_layout(self.rec.array("q"), self.rec.array("v"), sign)
+        return _reduced_layout(rec.array("q"), rec.array("v"), sign)
 
 
 def simulate_detailed_case(params: VehicleParams, settings: RunSettings, design=None, *,

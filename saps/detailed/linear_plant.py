@@ -112,6 +112,7 @@ import scipy.linalg as sl
 
 from ..errors import SapsInputError, SimulationError
 from ..params import VehicleParams
+from ..stepped_law import clip_ufunc as _clip_ufunc   # Eq. 2's clip as one ufunc call
 from .options import check_speed
 
 #: bump when the linearisation or the stored arrays change meaning
@@ -868,11 +869,6 @@ def closed_loop_outputs_batch(dplant: DiscretePlant, W: np.ndarray, controller, 
         out[N] = H[0, :, i_x:i_o] @ Ct + f_prev @ Dut + W[N] @ Dwt
     return out, F, Uref, Dem, Xh, failed
 
-
-try:                                   # Eq. 2's clip as one ufunc call (np.clip wraps it in Python)
-    from numpy._core.umath import clip as _clip_ufunc
-except ImportError:                    # numpy < 2
-    from numpy.core.umath import clip as _clip_ufunc
 
 
 def _fused_closed_loop(dplant: DiscretePlant, W: np.ndarray, law, noise=None):

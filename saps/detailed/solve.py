@@ -296,6 +296,8 @@ def _solve(model, ss, step_hook, speed_profile=None):
             raise exc                         # KeyboardInterrupt, SystemExit: not a failure
         raise SimulationError(f"detailed model: the step hook raised {type(exc).__name__}: {exc}",
                               time=t_err) from exc
+    if hook_log is not None:
+        f_log = step_hook.force_log            # (a hook may make it from its record now)
     return ok, error, f_log
 
 
