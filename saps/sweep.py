@@ -469,16 +469,18 @@ def keep_freed_memory() -> bool:
     the heap kept up to ``M_TRIM_THRESHOLD`` = 2^31 - 1 B free); True if set.
 
     A worker allocates and frees the same large arrays case after case
-    (a batch of fault cases: ~40 MB per case).  By default glibc maps each
-    block over 32 MB afresh and unmaps it when freed, so every case
-    touches new pages; on a virtual machine that hands freed memory back
-    to its host, a new page costs tens of microseconds (measured here: a
-    fresh 400 MB array written in 1.6-4.0 s, the same size again at once
-    0.09 s).  The memory a worker keeps is its largest case's (batch's).
-    Measured, the 150 MR fault cases of the paper study in 8 batches, 2
-    workers: 78.1 s wall by default, 58.6 s with the memory kept, the same
-    metrics stored (``benchmarks/sweep_memory.py --repeat 2``, best of 2).  Not on other C libraries, nor when
-    the user's environment sets the allocator (:data:`MALLOC_VARIABLES`)."""
+    (a batch of fault cases: ~40 MB per case).  By default glibc maps every
+    block above its mmap threshold (at most 32 MB) afresh and unmaps it
+    when freed, so every case touches new pages; on a virtual machine that
+    hands freed memory back to its host, a new page costs tens of
+    microseconds (measured here: a fresh 400 MB array written in 1.6-4.0 s,
+    the same size again at once 0.09 s).  The memory a worker keeps is its
+    largest case's (batch's).  Measured, the 150 MR fault cases of the
+    paper study in 8 batches, 2 workers: 78.1 s wall by default, 58.6 s
+    with the memory kept, the same metrics stored
+    (``benchmarks/sweep_memory.py --repeat 2``, best of 2).  Not on other C
+    libraries, nor when the user's environment sets the allocator
+    (:data:`MALLOC_VARIABLES`)."""
     if not sys.platform.startswith("linux") or any(k in os.environ for k in MALLOC_VARIABLES):
         return False
     import ctypes
