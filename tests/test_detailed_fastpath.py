@@ -490,3 +490,38 @@ def test_cli_suspension_option(capsys):
         nmvz[path] = json.loads(capsys.readouterr().out)["nmvz"]
     for pos, v in nmvz["connectors"].items():
         assert nmvz["fast"][pos] == pytest.approx(v, rel=1e-3)
+
+
+def _resident_mb() -> float:
+    from pathlib import Path
+    return int(Path("/proc/self/statm").read_text().split()[1]) * 4096 / 2**20
+
+
+@pytest.mark.skipif(not __import__("sys").platform.startswith("linux"), reason="/proc")
+def test_a_closed_model_frees_its_memory(params, carbody):
+    """Exudyn keeps a fast-path model (its symbolic contacts) alive through a
+    C++ reference cycle; DetailedModel.close frees it, and simulate_detailed_case
+    closes the model it builds.  Resident memory over repeated builds: with
+    close no growth; without, the model's size per build (which shows that the
+    measurement sees it; if Exudyn drops the cycle, close is no longer needed)."""
+    import gc
+
+    def build(close):
+        m = dv.build_detailed(params, carbody, speed=230 / 3.6)
+        assert m._fast is not None and m._fast.system is not None
+        if close:
+            m.close()
+        del m
+        gc.collect()
+
+    for _ in range(2):
+        build(True)
+    r0 = _resident_mb()
+    for _ in range(5):
+        build(True)
+    closed = _resident_mb() - r0
+    r0 = _resident_mb()
+    for _ in range(5):
+        build(False)
+    kept = _resident_mb() - r0
+    assert closed < 10.0 and kept > 30.0, (closed, kept)

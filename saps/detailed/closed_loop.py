@@ -198,73 +198,76 @@ def simulate_detailed_case(params: VehicleParams, settings: RunSettings, design=
     v0 = settings.speed if ramp is None else float(ramp.speed(0.0))
     model = build_detailed(params, carbody, speed=v0, semi_active=design is not None,
                            options=options, varying_speed=ramp is not None)
-    if newton == "auto":
-        mode = "one-step" if model._fast is not None else "iterate"
-    else:
-        mode = newton
-    if ramp is None:
-        profile = detailed_track(model, settings.track, settings.duration, seed=settings.seed,
-                                 settle=settle)
-    else:
-        profile = run_track(settings.track, ramp, model.axle_positions, settings.duration,
-                            seed=settings.seed, settle=settle, track=params.track)
-    hook = None
-    if design is not None:
-        ctrl = step_controller(design, params, h, actuator=dampers, lag=lag, speed=v0,
-                               **(controller_options or {}))
-        hook = SampledSAPSHook(ctrl, h, sensor_noise=sensor_noise, seed=settings.seed,
-                               speed_profile=ramp)
-    retry = newton == "auto" and mode == "one-step"
     try:
-        res = simulate_detailed(model, settings.duration, dt=settings.dt, track_profile=profile,
-                                settle=settle, step_hook=hook, speed_profile=ramp, newton=mode,
-                                **solver)
-        why = (f"the one-step run lost wheel-rail contact {res.meta['contact_loss']['count']} "
-               "times" if retry and res.meta["contact_loss"]["count"] else None)
-    except SimulationError as exc:
-        if not retry:
-            raise
-        why = f"the one-step run failed ({exc})"
-    if why is not None:
-        # a wheel left the rail (the one-step solution of the contact's kink is
-        # not checked) or the run failed: the whole run again (fresh model and
-        # controller) with Newton iterations and step halving; its error, if it
-        # fails too, is the case's
-        again = simulate_detailed_case(params, settings, design, dampers=dampers,
-                                       sensor_noise=sensor_noise, lag=lag, carbody=carbody,
-                                       rate=rate, settle=settle,
-                                       controller_options=controller_options, options=options,
-                                       newton="iterate", **solver)
-        again.meta["newton_rerun"] = why
-        again.meta["wall_time_s"] = _time.perf_counter() - wall0
-        return again
-    if ramp is not None:
-        res.channels["speed"] = np.asarray(ramp.speed(res.t + settle), float)
-    if hook is not None and len(hook.rec):
-        rec, t_abs = hook.rec, res.t + settle
-        held = rec.sample_index(t_abs)            # the sample held at each time (held_on)
-        uref, demand, xhat = (rec.array(k)[held] for k in ("u_ref", "f_demand", "x_hat"))
-        n_d = demand.shape[1]
-        F = np.array([res.channels[channel("damper_force", d + 1)] for d in range(n_d)]).T
-        uapp = F.reshape(len(res.t), 4, -1).sum(axis=2)
-        for j in range(4):
-            res.channels[channel("u_ref", j + 1)] = uref[:, j]
-            res.channels[channel("u_applied", j + 1)] = uapp[:, j]
-        for d in range(n_d):
-            res.channels[channel("damper_demand", d + 1)] = demand[:, d]
-        true = hook.true_states(model)[held]
-        for i, name in enumerate(hook.estimate_names):
-            res.channels[channel("estimate", name)] = xhat[:, i]
-        for i, name in enumerate(design.model.states):
-            if np.isfinite(true[:, i]).all():
-                res.channels[channel("true", name)] = true[:, i]
-        res.meta["design"] = design.summary()
-        res.meta["controller_samples"] = len(rec)
-        res.meta.update(faults=ctrl.fault_spec, fault_events=ctrl.fault_events)
-    res.settings = settings
-    res.meta.update({"wall_time_s": _time.perf_counter() - wall0, "vehicle": params.source,
-                     "vehicle_digest": params.digest, "plant": "detailed",
-                     "dampers": dampers if design is not None else "passive",
-                     "sensor_noise": sensor_noise, "lag": lag,
-                     "track_source": profile.source})
-    return res
+        if newton == "auto":
+            mode = "one-step" if model._fast is not None else "iterate"
+        else:
+            mode = newton
+        if ramp is None:
+            profile = detailed_track(model, settings.track, settings.duration, seed=settings.seed,
+                                     settle=settle)
+        else:
+            profile = run_track(settings.track, ramp, model.axle_positions, settings.duration,
+                                seed=settings.seed, settle=settle, track=params.track)
+        hook = None
+        if design is not None:
+            ctrl = step_controller(design, params, h, actuator=dampers, lag=lag, speed=v0,
+                                   **(controller_options or {}))
+            hook = SampledSAPSHook(ctrl, h, sensor_noise=sensor_noise, seed=settings.seed,
+                                   speed_profile=ramp)
+        retry = newton == "auto" and mode == "one-step"
+        try:
+            res = simulate_detailed(model, settings.duration, dt=settings.dt, track_profile=profile,
+                                    settle=settle, step_hook=hook, speed_profile=ramp, newton=mode,
+                                    **solver)
+            why = (f"the one-step run lost wheel-rail contact {res.meta['contact_loss']['count']} "
+                   "times" if retry and res.meta["contact_loss"]["count"] else None)
+        except SimulationError as exc:
+            if not retry:
+                raise
+            why = f"the one-step run failed ({exc})"
+        if why is not None:
+            # a wheel left the rail (the one-step solution of the contact's kink is
+            # not checked) or the run failed: the whole run again (fresh model and
+            # controller) with Newton iterations and step halving; its error, if it
+            # fails too, is the case's
+            again = simulate_detailed_case(params, settings, design, dampers=dampers,
+                                           sensor_noise=sensor_noise, lag=lag, carbody=carbody,
+                                           rate=rate, settle=settle,
+                                           controller_options=controller_options, options=options,
+                                           newton="iterate", **solver)
+            again.meta["newton_rerun"] = why
+            again.meta["wall_time_s"] = _time.perf_counter() - wall0
+            return again
+        if ramp is not None:
+            res.channels["speed"] = np.asarray(ramp.speed(res.t + settle), float)
+        if hook is not None and len(hook.rec):
+            rec, t_abs = hook.rec, res.t + settle
+            held = rec.sample_index(t_abs)            # the sample held at each time (held_on)
+            uref, demand, xhat = (rec.array(k)[held] for k in ("u_ref", "f_demand", "x_hat"))
+            n_d = demand.shape[1]
+            F = np.array([res.channels[channel("damper_force", d + 1)] for d in range(n_d)]).T
+            uapp = F.reshape(len(res.t), 4, -1).sum(axis=2)
+            for j in range(4):
+                res.channels[channel("u_ref", j + 1)] = uref[:, j]
+                res.channels[channel("u_applied", j + 1)] = uapp[:, j]
+            for d in range(n_d):
+                res.channels[channel("damper_demand", d + 1)] = demand[:, d]
+            true = hook.true_states(model)[held]
+            for i, name in enumerate(hook.estimate_names):
+                res.channels[channel("estimate", name)] = xhat[:, i]
+            for i, name in enumerate(design.model.states):
+                if np.isfinite(true[:, i]).all():
+                    res.channels[channel("true", name)] = true[:, i]
+            res.meta["design"] = design.summary()
+            res.meta["controller_samples"] = len(rec)
+            res.meta.update(faults=ctrl.fault_spec, fault_events=ctrl.fault_events)
+        res.settings = settings
+        res.meta.update({"wall_time_s": _time.perf_counter() - wall0, "vehicle": params.source,
+                         "vehicle_digest": params.digest, "plant": "detailed",
+                         "dampers": dampers if design is not None else "passive",
+                         "sensor_noise": sensor_noise, "lag": lag,
+                         "track_source": profile.source})
+        return res
+    finally:
+        model.close()                 # (Exudyn would keep it: DetailedModel.close)

@@ -305,6 +305,24 @@ class DetailedModel:
         import exudyn
         return exudyn
 
+    def close(self) -> None:
+        """Free the model's Exudyn systems; the model cannot run afterwards.
+
+        A model whose items hold symbolic user functions (the fast path's
+        contacts) is kept alive by a reference cycle on Exudyn's C++ side
+        that Python's collector cannot see: without this, every model built
+        stays in memory (measured: 11.4 MB per model of the default vehicle,
+        a sweep worker's resident memory growing case by case; 0.0 MB with
+        it, ``tests/test_detailed_fastpath.py``).  A function that builds a
+        model for one run closes it when the run is over."""
+        fast = self._fast
+        container = getattr(fast, "_container", None)
+        if container is not None:
+            container.Reset()
+            fast._container = fast.system = None
+        if self.SC is not None:
+            self.SC.Reset()
+
     def total_mass(self) -> float:
         """Mass that rests on the wheels, from the parameters: car-body (with
         converter), bogie frames, wheelsets with axleboxes [kg]."""
