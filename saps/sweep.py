@@ -476,9 +476,9 @@ def keep_freed_memory() -> bool:
     microseconds (measured here: a fresh 400 MB array written in 1.6-4.0 s,
     the same size again at once 0.09 s).  The memory a worker keeps is its
     largest case's (batch's): it stays resident at that high-water mark
-    (measured over 4 rounds of fault batches and nonlinear cases: 1.2 GB,
-    no growth after the largest batch, against 0.2-0.6 GB between the
-    peaks by default).  Measured, the 150 MR fault cases of the
+    (``benchmarks/worker_memory.py``, 4 rounds of fault batches and
+    nonlinear cases: 1.1-1.2 GB, against 0.35-0.47 GB between the peaks
+    by default).  Measured, the 150 MR fault cases of the
     paper study in 8 batches, 2 workers: 78.1 s wall by default, 58.6 s
     with the memory kept, the same metrics stored
     (``benchmarks/sweep_memory.py --repeat 2``, best of 2).  Not on other C
