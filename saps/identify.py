@@ -466,6 +466,9 @@ class FitProblem:
         except SimulationError as exc:
             raise SimulationError(f"model evaluation failed at {_fmt_values(vals)}: {exc}") \
                 from None
+        finally:
+            for model, _ in by_speed.values():
+                model.close()                # (Exudyn would keep it: DetailedModel.close)
         res = np.array(res, float)
         if not np.all(np.isfinite(res)):
             raise SapsError(f"non-finite residuals at {_fmt_values(vals)}: {res.tolist()}")

@@ -238,8 +238,14 @@ def detailed_modes(model_or_params, *, carbody=None, speed: float | None = None,
     else:
         raise SapsInputError("need a DetailedModel or VehicleParams", key="model_or_params",
                              value=type(model_or_params).__name__)
-    lin = linearize(model)
-    return modes_of_linear(lin, damped=damped, fmax=fmax, mode_labels=carbody_mode_labels(model))
+    own = model is not model_or_params
+    try:
+        lin = linearize(model)
+        return modes_of_linear(lin, damped=damped, fmax=fmax,
+                               mode_labels=carbody_mode_labels(model))
+    finally:
+        if own:
+            model.close()              # (Exudyn would keep it: DetailedModel.close)
 
 
 def carbody_mode_labels(model):

@@ -522,7 +522,10 @@ def linear_plant(params: VehicleParams, speed: float, *, options=None, cache: bo
             pass
     from .vehicle import build_detailed        # (the Exudyn model: only to build)
     model = build_detailed(params, speed=V, semi_active=True, options=options)
-    plant = _with_info(build_linear_plant(model), cache="built", key=key)
+    try:
+        plant = _with_info(build_linear_plant(model), cache="built", key=key)
+    finally:
+        model.close()                  # (Exudyn would keep it: DetailedModel.close)
     if cache:
         try:
             _save(plant, path)
