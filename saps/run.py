@@ -244,7 +244,6 @@ class Recorder:
         rows = {k: np.asarray(v, float).reshape(n, -1) for k, v in arrays.items()}
         rec._layout({k: np.zeros(np.shape(v)[1:]) for k, v in arrays.items()})
         flat = np.concatenate(list(rows.values()), axis=1)
-        rec._blocks = [rec._block]
         for b0 in range(0, n, RECORD_BLOCK):
             if b0:
                 rec._block = np.empty_like(rec._block)

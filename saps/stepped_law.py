@@ -93,13 +93,13 @@ class SteppedLaw:
         X[:, i_y:i_v] = Bc[:, :ns]
         X[:, i_u:i_y] = Bc[:, ns:]
         G = np.vstack([X, a * Fa + (1 - a) * Fd, S @ F, F])  # z -> [xc, Fa, u]+, f
-        self.Q, self.G = np.ascontiguousarray(Q), np.ascontiguousarray(G)
+        self.Q = np.ascontiguousarray(Q)
         self._Gs, self._Gf = np.ascontiguousarray(G[:i_y]), np.ascontiguousarray(G[i_y:])
         self._maps = {"u_ref": Uref, "demand": Fd, "force": F}
         if law.E is not None:
             self._maps["estimate"] = law.E @ X
         self.law = law
-        self.n_state, self.nf = i_y, nf
+        self.n_state, self.nf, self.nz = i_y, nf, nz
         self._cuts = (i_y, i_v, i_c)
         self.reset()
 
@@ -112,7 +112,7 @@ class SteppedLaw:
         nf = self.nf
         self._bufs = []
         for _ in range(2):
-            z = np.zeros(self.G.shape[1])
+            z = np.zeros(self.nz)
             gb = np.empty(2 * nf)
             self._bufs.append((z, z[:i_y], z[i_y:i_v], z[i_v:i_c], z[i_c:], gb, gb[:nf], gb[nf:]))
         self._turn = 0

@@ -777,7 +777,7 @@ def run_sweep(cases: Iterable[Case], store: ResultStore | str | Path, *, vehicle
     return summary
 
 
-def _run_pool(todo, params, digest, jobs, done, max_restarts: int = 2, more=None) -> int:
+def _run_pool(todo, params, digest, jobs, done, max_restarts: int = 2, more=list) -> int:
     """Local processes, at most ``jobs`` jobs of :func:`plan_jobs` (a case or
     a batch, lists of ``(case id, case)``) handed out at a time (so a stop
     waits for the running jobs only); a pool whose worker died (segfault,
@@ -787,8 +787,7 @@ def _run_pool(todo, params, digest, jobs, done, max_restarts: int = 2, more=None
     The workers run their BLAS on one thread (:func:`_single_threaded_children`)."""
     ctx = multiprocessing.get_context("spawn")       # no fork of a threaded parent
     with _single_threaded_children():
-        return _run_pool_spawned(ctx, todo, params, digest, jobs, done, max_restarts,
-                                 more or list)
+        return _run_pool_spawned(ctx, todo, params, digest, jobs, done, max_restarts, more)
 
 
 def _run_pool_spawned(ctx, todo, params, digest, jobs, done, max_restarts, more=list):

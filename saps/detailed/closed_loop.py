@@ -83,9 +83,10 @@ class SampledSAPSHook:
     (:class:`saps.stepped_law.SteppedLaw`: two products and a clip per
     sample instead of the step object's dozen array calls), and each sample
     records the law's vector ``z_k`` and the forces set, from which
-    :attr:`rec` makes the other names after the run; the controller is left in the state its own
-    steps would have left it (:meth:`SteppedLaw.finish`).  The same numbers
-    to the rounding of the order of the sums (``tests/test_detailed_closed_loop.py``).
+    :attr:`rec` makes the other names after the run; the controller is left
+    in the state its own steps would have left it (:meth:`SteppedLaw.finish`).
+    The same numbers to the rounding of the order of the sums
+    (``tests/test_detailed_closed_loop.py``).
     """
 
     def __init__(self, controller: SAPSController, h: float, sensor_noise: float = 0.0,

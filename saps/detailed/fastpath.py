@@ -731,6 +731,13 @@ class FastPath:
         dst.SetObjectParameter(j, "forceVector", src.GetObjectParameter(i, "forceVector"))
         model._damper_sink = run if running else None
 
+    def close(self) -> None:
+        """Free the constant-mass system (``DetailedModel.close``); the model
+        then has no :attr:`system` to run."""
+        if self._container is not None:
+            self._container.Reset()
+        self._container = self.system = None
+
     def finish(self, sd, rail) -> None:
         """After the solve: the state at its end into the log; the rail
         Vectors back at ``t = 0`` (what the contacts of the stored initial

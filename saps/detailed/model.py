@@ -315,11 +315,8 @@ class DetailedModel:
         a sweep worker's resident memory growing case by case; 0.0 MB with
         it, ``tests/test_detailed_fastpath.py``).  A function that builds a
         model for one run closes it when the run is over."""
-        fast = self._fast
-        container = getattr(fast, "_container", None)
-        if container is not None:
-            container.Reset()
-            fast._container = fast.system = None
+        if self._fast is not None:
+            self._fast.close()
         if self.SC is not None:
             self.SC.Reset()
 
