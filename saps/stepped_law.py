@@ -45,6 +45,22 @@ except ImportError:                    # numpy < 2
     from numpy.core.umath import clip as clip_ufunc
 
 
+def law_terms(d, n_inputs: int):
+    """What Eq. 2 and 3 of the ideal semi-active dampers ``d``
+    (:class:`saps.damper.SemiActiveDampers`) put into a linear update, for
+    ``n_inputs`` wheelset forces: ``(S, Sh, a, m, c, r)`` with ``S`` the
+    wheelset sums of the damper forces, ``Sh`` each damper's share of its
+    wheelset's reference, ``a``, ``m`` the lag's factors (Eq. 3) and ``c``,
+    ``r`` the mid-point and half-width factors of Eq. 2's clip (module
+    docstring) per damper."""
+    nf = d.n
+    S = np.zeros((n_inputs, nf))
+    S[d._wheelset_of, np.arange(nf)] = 1.0
+    c = 0.5 * (d._m_dmin + d._m_dmax)                   # -(d_min + d_max)/2 per damper
+    r = 0.5 * (d._m_dmin - d._m_dmax)                   # (d_max - d_min)/2 >= 0
+    return S, S.T / d.per_wheelset, d.alpha, d.mean_factor, c, r
+
+
 class SteppedLaw:
     """:class:`saps.linear_controller.LinearLaw` ``law`` stepped sample by sample.
 
@@ -62,12 +78,7 @@ class SteppedLaw:
         Ac, Bc, Cc, Dc = law.Ac, law.Bc, law.Cc, law.Dc
         nc, nf, nu = Ac.shape[0], d.n, Cc.shape[0]
         ns = Bc.shape[1] - nu                               # sensors (w = [ys; u_prev])
-        S = np.zeros((nu, nf))                              # wheelset sums of the forces
-        S[d._wheelset_of, np.arange(nf)] = 1.0
-        Sh = S.T / d.per_wheelset                           # each damper's share
-        a, m = d.alpha, d.mean_factor
-        c = 0.5 * (d._m_dmin + d._m_dmax)                   # -(d_min + d_max)/2 per damper
-        r = 0.5 * (d._m_dmin - d._m_dmax)                   # (d_max - d_min)/2 >= 0
+        S, Sh, a, m, c, r = law_terms(d, nu)
         # z = [xc, Fa, u, ys, v, y]
         i_a, i_u = nc, nc + nf
         i_y = i_u + nu                                      # (ys)

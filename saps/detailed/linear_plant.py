@@ -112,7 +112,7 @@ import scipy.linalg as sl
 
 from ..errors import SapsInputError, SimulationError
 from ..params import VehicleParams
-from ..stepped_law import clip_ufunc as _clip_ufunc   # Eq. 2's clip as one ufunc call
+from ..stepped_law import clip_ufunc as _clip_ufunc, law_terms   # Eq. 2's clip, its terms
 from .options import check_speed
 
 #: bump when the linearisation or the stored arrays change meaning
@@ -923,9 +923,7 @@ def _fused_closed_loop(dplant: DiscretePlant, W: np.ndarray, law, noise=None):
     if np.any(plant.Du[sv]):
         raise SimulationError("internal: damper speeds with a direct feedthrough")
     n_s = Cs.shape[0]
-    S = np.zeros((nu, nf))                            # wheelset sums of the damper forces
-    S[d._wheelset_of, np.arange(nf)] = 1.0
-    Sh = S.T / d.per_wheelset                         # each damper's share of its wheelset
+    S, Sh, a, m, c, r = law_terms(d, nu)              # (Eq. 2's clip terms: stepped_law)
     # the held force in the state: its wheelset sums when the sensors feel only them
     Dsu_w = Dsu @ S.T / d.per_wheelset
     if np.allclose(Dsu_w @ S, Dsu, rtol=0.0, atol=1e-12 * max(np.abs(Dsu).max(), 1e-300)):
@@ -933,9 +931,6 @@ def _fused_closed_loop(dplant: DiscretePlant, W: np.ndarray, law, noise=None):
     else:
         P, Dsh, Sum = np.eye(nf), Dsu, S              # h = f
     nh = P.shape[0]
-    a, m = d.alpha, d.mean_factor
-    c = 0.5 * (d._m_dmin + d._m_dmax)                 # -(d_min + d_max)/2 per damper
-    r = 0.5 * (d._m_dmin - d._m_dmax)                 # (d_max - d_min)/2 >= 0
     Acy, Acu = law.Bc[:, :n_s], law.Bc[:, n_s:]
     Dcy, Dcu = law.Dc[:, :n_s], law.Dc[:, n_s:]
     ix, ic, ia, ih = 0, n, n + nc, n + nc + nf        # s = [x, xc, Fa, h]
