@@ -54,11 +54,23 @@ class Carbody(_Section):
     neutral_axis_height: Height
 
 
+def _box_size(section, name: str):
+    """The check of a rigid equipment box's ``size``, written once."""
+    if len(section.size) != 3:
+        raise ValueError(f"@{name}.size@{section.size!r}@[length, width, height] in m")
+    return section
+
+
 class Converter(_Section):
     mass: Pos
     mount_frequency: Pos
     mount_damping_ratio: Ratio
     height: Height
+    size: list[Pos] = [3.0, 2.2, 0.8]     # box length, width, height (inertia) [m]
+
+    @model_validator(mode="after")
+    def _box(self):
+        return _box_size(self, "converter")
 
 
 class Underfloor(_Section):
@@ -82,9 +94,7 @@ class Underfloor(_Section):
 
     @model_validator(mode="after")
     def _box(self):
-        if len(self.size) != 3:
-            raise ValueError(f"@underfloor.size@{self.size!r}@[length, width, height] in m")
-        return self
+        return _box_size(self, "underfloor")
 
 
 class Bogie(_Section):

@@ -422,8 +422,8 @@ def edit(section, old, new):
      "floor.youngs_modulus", "valid number"),
     (edit("windows", "height = 0.75", "height = 2.5"), "windows.height", "below the roof"),
     (edit("nonstructural", "floor = 0.32", "floor = 0.52"), "nonstructural", "sum to 1"),
-    (BASE.replace("[converter_box]\nsize = [2.6, 2.0, 0.55]", "[converter_box]\nsize = [2.6]"),
-     "converter_box.size", "at least 3"),
+    (BASE + "\n[converter_box]\nsize = [2.6, 2.0, 0.55]\n", "converter_box",
+     "the vehicle file's [converter] size"),
 ])
 def test_bad_config_names_file_and_key(tmp_path, text, key, fragment):
     f = tmp_path / "carbody.toml"

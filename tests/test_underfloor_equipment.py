@@ -50,6 +50,8 @@ def test_bad_items_name_the_key():
         _with_items(p, {"mass": 20000.0}, {"mass": 20000.0})
     with pytest.raises(SapsInputError, match="underfloor.size"):
         _with_items(p, {"size": [1.0, 2.0]})
+    with pytest.raises(SapsInputError, match="converter.size"):
+        with_changes(p, **{"converter.size": [3.0, 2.2]})
 
 
 def test_fe_takes_the_mass_from_the_underframe():
@@ -123,7 +125,6 @@ def test_mount_frequency_against_the_two_dof_closed_form():
     the item's roll (18.6 Hz) and yaw modes are held."""
     from saps.detailed.carbody import carbody_modes
     from saps.detailed.linear import detailed_modes
-    from saps.detailed.options import CONVERTER_BOX
     p = load_vehicle()
     cb = carbody_modes(p)                            # the default FE: the car is 1 t heavier
     m = ITEM["mass"]
@@ -136,7 +137,7 @@ def test_mount_frequency_against_the_two_dof_closed_form():
     mc, hc = p.converter.mass, p.converter.height
     M = cb.mass + mc
     cg = (cb.mass * np.asarray(cb.cg) + mc * np.array([0.0, 0.0, hc])) / M
-    L, _, H = CONVERTER_BOX
+    L, _, H = p.converter.size
     J = (cb.inertia[1, 1] + cb.mass * ((cb.cg[0] - cg[0]) ** 2 + (cb.cg[2] - cg[2]) ** 2)
          + mc * (L ** 2 + H ** 2) / 12 + mc * (cg[0] ** 2 + (hc - cg[2]) ** 2))
     x_item = np.mean([pt[0] for pt in _hanger_xs(q, cb)])

@@ -53,8 +53,8 @@ from .elements import (CONSTRAINT, INPUT, LINEAR, MEASURE, NONLINEAR, Element, a
 from .fastpath import apply_fast_path
 from .ffrf import ffrf_interface
 from .model import SEMI_ACTIVE_FORCE_BODIES, DetailedModel
-from .options import (BOGIE_ROLL_INERTIA, BOGIE_YAW_INERTIA, CONVERTER_BOX,
-                      CONVERTER_HORIZONTAL_RATIO, PRIMARY_DAMPER_LENGTH, PRIMARY_HALF_SPACING,
+from .options import (BOGIE_ROLL_INERTIA, BOGIE_YAW_INERTIA, CONVERTER_HORIZONTAL_RATIO,
+                      PRIMARY_DAMPER_LENGTH, PRIMARY_HALF_SPACING,
                       PRIMARY_LATERAL_STIFFNESS, RIGID, WHEELSET_ROLL_INERTIA,
                       WHEELSET_SPIN_INERTIA, check_speed, make_options)
 from .rail import Rail
@@ -636,7 +636,7 @@ def add_converter(b: Builder) -> Part:
     nh = len(hangers)
     xc = float(np.mean([pt[0] for pt, _ in hangers]))
     pos_cv = np.array([xc, 0.0, cv.height])
-    _, o = b.rigid_body("converter", pos_cv, cv.mass, box_inertia(cv.mass, CONVERTER_BOX))
+    _, o = b.rigid_body("converter", pos_cv, cv.mass, box_inertia(cv.mass, cv.size))
     f_mount = cv.mount_frequency * (10.0 if opt.converter == "stiff" else 1.0)
     k, d = mount_coefficients(cv.mass, f_mount, cv.mount_damping_ratio, nh,
                               CONVERTER_HORIZONTAL_RATIO)

@@ -32,7 +32,6 @@ BOGIE_ROLL_INERTIA = 1700.0       # [R] kg m^2, Manchester benchmark bogie frame
 BOGIE_YAW_INERTIA = 3000.0        # [R] kg m^2, same source: 3067
 WHEELSET_ROLL_INERTIA = 1120.0    # [R] kg m^2 (roll = yaw), Manchester benchmark wheelset; axleboxes added
 WHEELSET_SPIN_INERTIA = 112.0     # [R] kg m^2 about the axle, Manchester benchmark wheelset
-CONVERTER_BOX = (3.0, 2.2, 0.8)   # [A] converter box length, width, height (m), for its inertia
 CONVERTER_HORIZONTAL_RATIO = 2.2  # [R] hanger horizontal/vertical stiffness: lateral converter modes above 12 Hz, "preferably close to 14 Hz" (Hindawi S&V 2021, art. 6509950), i.e. (14 / 9.5)^2
 MAXWELL_INTERNAL_MASS = 1.0       # [A] kg, the negligible mass of a Maxwell element's internal point
 CONTACT_DAMPING_RATIO = 0.05      # [A] of the wheel-on-Hertz-spring mode (stands for the track damping)

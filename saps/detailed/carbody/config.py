@@ -115,10 +115,6 @@ class Mounts(_Cfg):
     patch_radius: Annotated[float, Field(gt=0, le=1.0)]
 
 
-class ConverterBox(_Cfg):
-    size: Annotated[list[Annotated[float, Field(gt=0, le=10.0)]], Field(min_length=3, max_length=3)]
-
-
 class NonStructural(_Cfg):
     floor: Frac
     roof: Frac
@@ -152,6 +148,15 @@ class CarbodyConfig(_Cfg):
     key.
     """
 
+    @model_validator(mode="before")
+    @classmethod
+    def _moved(cls, data):
+        if isinstance(data, dict) and "converter_box" in data:
+            raise ValueError("@converter_box@" + repr(data["converter_box"]) + "@not in the car-body "
+                             "FE file: the converter's box size is the vehicle file's "
+                             "[converter] size = [length, width, height]")
+        return data
+
     shell: Shell
     floor: Panel
     roof: Panel
@@ -168,7 +173,6 @@ class CarbodyConfig(_Cfg):
     bolsters: Bolsters
     brackets: Brackets
     mounts: Mounts
-    converter_box: ConverterBox
     nonstructural: NonStructural
     mesh: Mesh
     tuning: Tuning = Tuning()

@@ -327,7 +327,7 @@ def build_carbody_fe(params: VehicleParams, config: CarbodyConfig | None = None,
         Geometry, materials and mesh; default :func:`load_carbody_config`.
     converter : {"none", "rigid"}
         ``"rigid"`` adds the converter box (``converter.mass`` at
-        ``converter.height``, box inertia of ``converter_box.size``) as a rigid
+        ``converter.height``, box inertia of ``converter.size``) as a rigid
         mass on its 4 hanger nodes, as the 7-DOF models lump it in; no
         stiffness is added.
 
@@ -447,7 +447,7 @@ def _add_rigid_converter(M, nodes, hangers, params, cfg):
     """The converter (and every ``[[underfloor]]`` item, at its hanger nodes) as rigid masses."""
     M = _rigid_mass(M, nodes, hangers, params.converter.mass,
                     (0.0, 0.0, params.converter.height),
-                    np.diag(box_inertia(params.converter.mass, cfg.converter_box.size)))
+                    np.diag(box_inertia(params.converter.mass, params.converter.size)))
     for i, eq in enumerate(params.underfloor):
         nds = [pn[0] for _, pn in hanger_points(eq, i, nodes, hangers)]   # no patches: 1 node
         M = _rigid_mass(M, nodes, nds, eq.mass, (eq.x, 0.0, eq.height), np.diag(box_inertia(eq.mass, eq.size)))
