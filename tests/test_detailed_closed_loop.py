@@ -102,7 +102,8 @@ def test_the_force_channels_are_the_forces_the_hook_set(p, monkeypatch):
     assert 0.45 < same.mean() < 0.55
     np.testing.assert_array_equal(F[:, 1:][:, same], F[:, :-1][:, same])
     assert np.mean(F[:, 1:][:, ~same] != F[:, :-1][:, ~same]) > 0.9
-    assert own.meta["controller_samples"] == solver.meta["controller_samples"] == 2600
+    # the sampling instants 0, 2 ms, ..., 5.2 s (the end of the run included)
+    assert own.meta["controller_samples"] == solver.meta["controller_samples"] == 2601
     for name, x in solver.channels.items():
         np.testing.assert_array_equal(own.channels[name], x, err_msg=name)
 
@@ -201,3 +202,90 @@ def test_the_controller_samples_on_its_own_grid_below_the_solver_rate(p):
     t = r.t[changes] + settle
     assert len(changes) > 0.9 * 20.0 / h
     np.testing.assert_allclose(t / h, np.round(t / h), atol=1e-6)
+
+
+@pytest.mark.parametrize("plant, noise, settle", [("detailed", 0.0, 0.2),
+                                                  ("detailed-linear", 0.0, 0.2),
+                                                  ("detailed-linear", 0.05, 0.2)])
+def test_the_last_sample_is_the_controller_at_the_end_of_the_run(p, plant, noise, settle,
+                                                                 monkeypatch):
+    """Row k of every channel is the value at t_k, the last row too (the
+    reduced plant's convention): the controller's u_ref, damper demand and
+    estimate in the last row are what the controller gives when it is
+    stepped once more, from its state after the sample t_{N-1}, with the
+    plant's recorded accelerometers (plus that sample's noise) and damper
+    speeds at t_N; and the true rigid coordinates of the last row move from
+    the row before as their speeds say (trapezoidal rule, to the accuracy
+    it has over the run).  Before the fix the run ended before the
+    controller sampled t_N: the last row repeated t_{N-1}'s.  The
+    controller is stepped as itself here; the folded and stepped laws give
+    the same rows as it, the last one included
+    (test_the_stepped_law_runs_the_controller_as_its_step_object,
+    tests/test_linear_plant.py)."""
+    import copy
+
+    from saps import controllers
+    from saps.detailed import closed_loop
+    from saps.detailed.linear_plant import simulate_linear_case
+    from saps.linear_controller import Stepped, estimate_view
+    dt = 1e-3
+    # (without a lead-in the full track from t = 0: the slab term alone, small,
+    # keeps the wheels on the rail)
+    s = RunSettings(model=plant, speed=230 / 3.6, duration=5.0, seed=2,
+                    **({} if settle else {"track": "slab=2e-5"}))
+    N = round((settle + s.duration) / dt)                 # steps of the run: samples t_0..t_N
+    kept = []
+
+    class KeptBeforeLast(Stepped):
+        """The controller stepped as itself, with a copy of it after its N-th
+        step (the sample t_{N-1})."""
+
+        def step(self, ys, v):
+            f = self._obj.step(ys, v)
+            k = self.__dict__["k"] = self.__dict__.get("k", 0) + 1
+            if k == N:
+                kept.append(copy.deepcopy(self._obj))
+            return f
+
+    made = controllers.step_controller
+    keep = lambda *a, **k: KeptBeforeLast(made(*a, **k))             # noqa: E731
+    monkeypatch.setattr(closed_loop, "step_controller", keep)
+    monkeypatch.setattr(controllers, "step_controller", keep)
+    d = design_lqg(p, resolve_controller("Q2"), name="Q2")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        run = (closed_loop.simulate_detailed_case if plant == "detailed" else
+               simulate_linear_case)(p, s, design=d, settle=settle, sensor_noise=noise)
+    ch = run.channels
+    # rows t_k from the end of the lead-in on (from t_1 without one: the solver
+    # stores no initial row); one run (no rerun after a loss of contact)
+    assert len(run.t) == N - max(round(settle / dt), 1) + 1
+    assert len(kept) == 1 and "newton_rerun" not in run.meta
+    c = kept[0]
+    names, estimate = estimate_view(c)
+    # the copy is the controller of the row before the last (a check of the copy)
+    prev = np.concatenate([c.uref, c.dampers.demand, estimate()])
+    ys = np.array([ch[f"sensor_{n}"][-1] for n in ("carbody_front", "carbody_centre",
+                                                   "carbody_rear", "bogie1_front", "bogie1_rear",
+                                                   "bogie2_front", "bogie2_rear")])
+    if noise:
+        ys = ys + noise * np.random.default_rng([s.seed, 7919]).standard_normal((N + 1, 7))[N]
+    c.step(ys, np.array([ch[f"damper{k}_velocity"][-1] for k in range(1, 9)]))
+    ref = np.concatenate([c.uref, c.dampers.demand, estimate()])
+    keys = ([f"u_ref{j}" for j in range(1, 5)] + [f"damper{k}_demand" for k in range(1, 9)]
+            + [f"est_{n}" for n in names])
+    spread = np.array([np.std(ch[k]) for k in keys])
+    rows = np.array([[ch[k][-2], ch[k][-1]] for k in keys])
+    assert np.max(np.abs(rows[:, 0] - prev) / spread) < 1e-10
+    assert np.max(np.abs(rows[:, 1] - ref) / spread) < 1e-10
+    # the true rigid coordinates: the displacement over the last step against
+    # the trapezoidal rule on the speeds, the residual no larger than over the
+    # run (a repeated row moves by 0 against dt |v|, far beyond that here)
+    beyond = 0
+    for x in ("Zc", "thc", "Zt1", "tht1", "Zt2", "tht2"):
+        X, V = ch[f"true_{x}"], ch[f"true_d{x}"]
+        r = np.diff(X) - 0.5 * dt * (V[1:] + V[:-1])
+        bound = 2 * np.abs(r[:-1]).max()
+        assert abs(r[-1]) <= bound, (x, r[-1], bound)
+        beyond += dt * abs(V[-2]) > bound
+    assert beyond >= 3

@@ -70,7 +70,10 @@ def _reduced_layout(q_sub, v_sub, sign):
 class SampledSAPSHook:
     """``hook(t, model)`` for :func:`simulate_detailed`: LQG + dampers at rate 1/h.
 
-    Each sampling instant is recorded in :attr:`rec` (a :class:`saps.run.Recorder`):
+    Each sampling instant is recorded in :attr:`rec` (a :class:`saps.run.Recorder`),
+    the end of the run ``T`` too when it is one (:func:`simulate_detailed`
+    calls the hook once more after the last step, so that the last output
+    row ``t_N`` has its own sample, as every other row):
     ``u_ref``, ``f_demand``, ``x_hat``, the raw rigid coordinates ``q``,
     ``v`` of :func:`true_reduced_state` (laid out by :meth:`true_states`) and
     the damper forces set, ``force``.  That makes :attr:`rec` the run's force

@@ -725,25 +725,33 @@ def closed_loop_outputs(dplant: DiscretePlant, W: np.ndarray, controller, noise=
     -------
     out : ndarray (N+1, outputs)
         Every output row of the plant at ``t_0..t_N``.
-    F, Uref, Demand, Xhat : ndarray
-        Per sample ``k = 0..N-1``: the forces returned, and the controller's
-        ``uref``, ``dampers.demand`` and ``lqg.x`` after the step.
+    F : ndarray (N, 8)
+        The forces returned at ``k = 0..N-1`` (held over the step after).
+    Uref, Demand, Xhat : ndarray (N+1, ...)
+        Per sample ``k = 0..N``: the controller's ``uref``,
+        ``dampers.demand`` and estimate after its step; the controller
+        samples ``t_N`` too (its forces there act on no step), so that row
+        ``k`` of every output is the value at ``t_k`` (:func:`_sample_end`).
     """
-    from ..linear_controller import linear_law
+    from ..linear_controller import estimate_view, linear_law
     law = linear_law(controller)
+    est_names, estimate = estimate_view(controller)
     if law is not None:
-        return _fused_closed_loop(dplant, W, law, noise)
+        out, F, Uref, Dem, Xh = _fused_closed_loop(dplant, W, law, noise)
+        so, sv = dplant.plant.rows("sensor"), dplant.plant.rows("damper_velocity")
+        N = W.shape[0] - 1
+        ys = out[N, so] if noise is None else out[N, so] + noise[N]
+        Uref[N], Dem[N], Xh[N] = _sample_end(controller, ys, out[N, sv], estimate)
+        return out, F, Uref, Dem, Xh
     plant = dplant.plant
     n, N = plant.n_states, W.shape[0] - 1
     G, Gext, Dow, (n_s, n_o, n_f) = _stepped_update(dplant)
     Ct, Dut, Dwt = plant.C.T, plant.Du.T, plant.Dw.T
     out = np.empty((N + 1, plant.C.shape[0]))
     F = np.empty((N, n_f))
-    Uref = np.empty((N, 4))
-    Dem = np.empty((N, n_f))
-    from ..linear_controller import estimate_view
-    est_names, estimate = estimate_view(controller)
-    Xh = np.empty((N, len(est_names)))
+    Uref = np.empty((N + 1, 4))
+    Dem = np.empty((N + 1, n_f))
+    Xh = np.empty((N + 1, len(est_names)))
     block = min(STEP_BLOCK, BLOCK, N)
     H = np.zeros((block + 1, n_f + n + n_o))          # row k: [f_k, x_k, o_k]
     Wext = np.empty((block, n + n_o))
@@ -794,7 +802,17 @@ def closed_loop_outputs(dplant: DiscretePlant, W: np.ndarray, controller, noise=
             raise SimulationError("linear plant: the closed-loop state became NaN or infinite",
                                   time=k * dplant.h)
     out[N] = H[0, i_x:i_o] @ Ct + f_prev @ Dut + W[N] @ Dwt
+    Uref[N], Dem[N], Xh[N] = _sample_end(controller, H[0, i_o:i_v], H[0, i_v:], estimate)
     return out, F, Uref, Dem, Xh
+
+
+def _sample_end(controller, ys, v, estimate):
+    """The controller's sample at ``t_N``, the end of the run: one more
+    step on the inputs ``ys``, ``v`` there (what it returns acts on no
+    step); its ``uref``, demand and ``estimate()`` after the step.  Without
+    it the last row of the controller's channels would repeat ``t_{N-1}``'s."""
+    controller.step(ys, v)
+    return controller.uref, controller.dampers.demand, estimate()
 
 
 #: steps per block of the batched closed loop (its history is (block, B, ...))
@@ -818,7 +836,9 @@ def closed_loop_outputs_batch(dplant: DiscretePlant, W: np.ndarray, controller, 
     Returns
     -------
     out : ndarray (N+1, B, outputs)
-    F, Uref, Demand, Xhat : ndarray (N, B, ...)
+    F : ndarray (N, B, 8)
+    Uref, Demand, Xhat : ndarray (N+1, B, ...)
+        With the controller's sample at ``t_N`` (as the single run).
     failed : dict
     """
     plant = dplant.plant
@@ -829,9 +849,9 @@ def closed_loop_outputs_batch(dplant: DiscretePlant, W: np.ndarray, controller, 
     Ct, Dut, Dwt = plant.C.T, plant.Du.T, plant.Dw.T
     out = np.empty((N + 1, B, plant.C.shape[0]))
     F = np.empty((N, B, n_f))
-    Uref = np.empty((N, B) + controller.uref.shape[1:])
-    Dem = np.empty((N, B, n_f))
-    Xh = np.empty((N, B) + controller.estimate.shape[1:])
+    Uref = np.empty((N + 1, B) + controller.uref.shape[1:])
+    Dem = np.empty((N + 1, B, n_f))
+    Xh = np.empty((N + 1, B) + controller.estimate.shape[1:])
     block = min(BATCH_BLOCK, N)
     H = np.zeros((block + 1, B, n_f + n + n_o))       # row k: [f_k, x_k, o_k] of each run
     Wext = np.empty((block, n + n_o))
@@ -881,6 +901,8 @@ def closed_loop_outputs_batch(dplant: DiscretePlant, W: np.ndarray, controller, 
                         "linear plant: the closed-loop state became NaN or infinite",
                         time=k * dplant.h)
         out[N] = H[0, :, i_x:i_o] @ Ct + f_prev @ Dut + W[N] @ Dwt
+        step(H[0, :, i_o:i_v], H[0, :, i_v:])             # the sample at t_N (_sample_end)
+        Uref[N], Dem[N], Xh[N] = controller.uref, controller.demand, controller.estimate
     return out, F, Uref, Dem, Xh, failed
 
 
@@ -919,7 +941,8 @@ def _fused_closed_loop(dplant: DiscretePlant, W: np.ndarray, law, noise=None):
     block).  Per step: three array calls for the clip (``|b|``, ``-|b|``,
     the clip) and one product, against the step object's dozen.  The
     records (``u_ref``, ``F_d``, ``f``, the estimate ``E xc_{k+1}``) are
-    computed from each block's rows after its loop (no state history is kept).
+    computed from each block's rows after its loop (no state history is
+    kept), rows ``0..N-1``; :func:`closed_loop_outputs` fills row ``N``.
     """
     plant = dplant.plant
     d = law.dampers
@@ -983,8 +1006,9 @@ def _fused_closed_loop(dplant: DiscretePlant, W: np.ndarray, law, noise=None):
     absolute, negative, clip, dot = np.absolute, np.negative, _clip_ufunc, np.dot
     Ct, Dut, Dwt, Cvt, Dvwt = plant.C.T, plant.Du.T, plant.Dw.T, Cv.T, Dvw.T
     out = np.empty((N + 1, plant.C.shape[0]))
-    F, Fd, Uref = np.empty((N, nf)), np.empty((N, nf)), np.empty((N, nu))
-    Xh = np.empty((N, 0 if law.E is None else law.E.shape[0]))
+    # (the records have a row for t_N, the sample closed_loop_outputs adds)
+    F, Fd, Uref = np.empty((N, nf)), np.empty((N + 1, nf)), np.empty((N + 1, nu))
+    Xh = np.empty((N + 1, 0 if law.E is None else law.E.shape[0]))
     f_prev = np.zeros(nf)                              # f_{k-1} at the block's first row
     for c0 in range(0, N, block):
         mb = min(N, c0 + block) - c0
@@ -1022,8 +1046,8 @@ def _fused_closed_loop(dplant: DiscretePlant, W: np.ndarray, law, noise=None):
         H[0] = H[mb]
     s_N = H[0, i_s:i_g]
     out[N] = s_N[ix:ic] @ Ct + f_prev @ Dut + W[N] @ Dwt
-    law.finish(s_N[ic:ia].copy(), f_prev @ S.T, Uref[-1].copy(), f_prev.copy(),
-               s_N[ia:ih].copy(), Fd[-1].copy())
+    law.finish(s_N[ic:ia].copy(), f_prev @ S.T, Uref[N - 1].copy(), f_prev.copy(),
+               s_N[ia:ih].copy(), Fd[N - 1].copy())
     return out, F, Uref, Fd, Xh
 
 
@@ -1045,13 +1069,13 @@ def _run_inputs(params, settings, settle, sensor_noise, plant):
 
 
 def _sensor_noise(settings, N, sensor_noise):
-    """The accelerometers' noise (N+1, 7) of a run (seeded by its seed), or None."""
+    """The accelerometers' noise (N+1, 7) at the samples ``t_0..t_N`` of a run
+    (seeded by its seed; the nonlinear plant's hook draws the same, one row
+    per sample), or None."""
     if not sensor_noise > 0:
         return None
     rng = np.random.default_rng([settings.seed, 7919])
-    noise = np.zeros((N + 1, 7))
-    noise[:N] = sensor_noise * rng.standard_normal((N, 7))
-    return noise
+    return sensor_noise * rng.standard_normal((N + 1, 7))
 
 
 def simulate_linear_case(params: VehicleParams, settings, design=None, *,
@@ -1129,7 +1153,7 @@ def _linear_result(lp, params, settings, W, profile, out, forces, extra, *, desi
     """The :class:`saps.simulate.Result` of a run of the linear plant from its
     outputs ``out`` (N+1, outputs), held ``forces`` (N+1, 8) and the
     controller's records ``extra`` (``uref``, ``demand``, ``xhat``, per
-    sample ``k < N``); ``ctrl_meta``: the estimate names, the fault spec and
+    sample ``k = 0..N``); ``ctrl_meta``: the estimate names, the fault spec and
     its events (closed loop).  ``wall_time_s`` is the time since ``wall0``
     (``perf_counter``)."""
     from ..simulate import Result
@@ -1165,8 +1189,7 @@ def _linear_result(lp, params, settings, W, profile, out, forces, extra, *, desi
         ch[f"Zw{j + 1}"] = W[keep, _N_AXLES + j]
     meta = dict(meta or {})
     if design is not None:
-        last = np.minimum(np.arange(N + 1)[keep], N - 1)           # sample held at t_k
-        extra = {k: v[last] for k, v in extra.items()}
+        extra = {k: v[keep] for k, v in extra.items()}              # the sample at t_k
         uapp = Fk.reshape(len(t_out), 4, -1).sum(axis=2)
         for j in range(4):
             ch[f"u_ref{j + 1}"] = extra["uref"][:, j]
@@ -1180,7 +1203,7 @@ def _linear_result(lp, params, settings, W, profile, out, forces, extra, *, desi
             if np.isfinite(true[:, i]).all():
                 ch[f"true_{name}"] = true[:, i]
         meta["design"] = design.summary()
-        meta["controller_samples"] = N
+        meta["controller_samples"] = N + 1
         meta.update(faults=ctrl_meta["faults"], fault_events=ctrl_meta["fault_events"])
     check = contact_check(lp, dP, t_out)
     if check["exceeded"]:

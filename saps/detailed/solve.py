@@ -89,8 +89,12 @@ def simulate_detailed(model: DetailedModel, duration: float, dt: float = 1e-3, *
     step_hook : callable, optional
         ``hook(t, model)``, called before every step (Exudyn pre-step
         function) with ``t`` the time of the current state (start of the
-        step); the forces it sets are held over the step.  A controller
-        reads :meth:`DetailedModel.measurements` /
+        step); the forces it sets are held over the step.  After the last
+        step it is called once more, at ``t = T`` with the final state
+        (the sampling instant of the last output row; what it sets there
+        acts on no step), so that a controller's record has a sample at
+        every ``t_k = k dt`` of the output, the last one included.  A
+        controller reads :meth:`DetailedModel.measurements` /
         :meth:`~DetailedModel.damper_speeds` and calls
         :meth:`~DetailedModel.set_damper_forces`.  After a Newton failure
         (e.g. at a loss of contact) Exudyn halves the step, so the hook may
@@ -282,6 +286,8 @@ def _solve(model, ss, step_hook, speed_profile=None):
     with quiet_console():
         try:
             ok = mbs.SolveDynamic(ss, solverType=exu.DynamicSolverType.GeneralizedAlpha)
+            if ok and step_hook is not None and not hook_error:
+                _sample_end(model, step_hook, ss, hook_error)
         except Exception as exc:              # exudyn raises when Newton fails for good
             ok, error = False, str(exc).strip().splitlines()[0] if str(exc).strip() else "error"
         finally:
@@ -299,6 +305,30 @@ def _solve(model, ss, step_hook, speed_profile=None):
     if hook_log is not None:
         f_log = step_hook.force_log            # (a hook may make it from its record now)
     return ok, error, f_log
+
+
+def _sample_end(model, step_hook, ss, hook_error) -> None:
+    """The hook once more after the last step, at ``t = T`` with the final
+    state: the sampling instant ``t_N`` of the last output row, which no
+    pre-step reaches (a run of N steps calls it at ``t_0 .. t_{N-1}``).  What
+    it sets acts on no step; what it records is the row's sample, as at every
+    other ``t_k``.  Not called when the run stopped early or its state is not
+    finite (:func:`_stored_sensors` reports that, with its time); an
+    exception goes to ``hook_error`` as in the pre-step."""
+    sd = model.run_mbs.systemData
+    t_end, n = ss.timeIntegration.endTime, ss.timeIntegration.numberOfSteps
+    t = float(sd.GetTime())
+    state = (np.asarray(sd.GetODE2Coordinates()), np.asarray(sd.GetODE2Coordinates_t()),
+             np.asarray(sd.GetODE2Coordinates_tt()))
+    if t < t_end - 0.5 * t_end / n or not all(np.isfinite(x).all() for x in state):
+        return
+    model.step_state = state
+    try:
+        step_hook(t, model)
+    except BaseException as exc:
+        hook_error.append((t, exc))
+    finally:
+        model.step_state = None
 
 
 def _stored_sensors(model, ok, error, T, dt):
