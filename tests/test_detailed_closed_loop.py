@@ -205,8 +205,10 @@ def test_the_controller_samples_on_its_own_grid_below_the_solver_rate(p):
 
 
 @pytest.mark.parametrize("plant, noise, settle", [("detailed", 0.0, 0.2),
+                                                  ("detailed", 0.0, 0.0),
                                                   ("detailed-linear", 0.0, 0.2),
-                                                  ("detailed-linear", 0.05, 0.2)])
+                                                  ("detailed-linear", 0.05, 0.2),
+                                                  ("detailed-linear", 0.0, 0.0)])
 def test_the_last_sample_is_the_controller_at_the_end_of_the_run(p, plant, noise, settle,
                                                                  monkeypatch):
     """Row k of every channel is the value at t_k, the last row too (the
@@ -217,10 +219,11 @@ def test_the_last_sample_is_the_controller_at_the_end_of_the_run(p, plant, noise
     speeds at t_N; and the true rigid coordinates of the last row move from
     the row before as their speeds say (trapezoidal rule, to the accuracy
     it has over the run).  Before the fix the run ended before the
-    controller sampled t_N: the last row repeated t_{N-1}'s.  The
-    controller is stepped as itself here; the folded and stepped laws give
-    the same rows as it, the last one included
-    (test_the_stepped_law_runs_the_controller_as_its_step_object,
+    controller sampled t_N: the last row repeated t_{N-1}'s; and without a
+    lead-in the nonlinear plant's controller rows were one sample late
+    (its first row is t_1, not t_0).  The controller is stepped as itself
+    here; the folded and stepped laws give the same rows as it, the last
+    one included (test_the_stepped_law_runs_the_controller_as_its_step_object,
     tests/test_linear_plant.py)."""
     import copy
 

@@ -246,10 +246,11 @@ def simulate_detailed_case(params: VehicleParams, settings: RunSettings, design=
             again.meta["newton_rerun"] = why
             again.meta["wall_time_s"] = _time.perf_counter() - wall0
             return again
+        t_abs = res.t + res.meta["start_time_s"]         # the solver's time of each row
         if ramp is not None:
-            res.channels["speed"] = np.asarray(ramp.speed(res.t + settle), float)
+            res.channels["speed"] = np.asarray(ramp.speed(t_abs), float)
         if hook is not None and len(hook.rec):
-            rec, t_abs = hook.rec, res.t + settle
+            rec = hook.rec
             # the sample held at each output time: the solver's time drifts off the grid
             # k dt by more than round-off over a long run, hence half a thousandth of a step
             held = rec.sample_index(t_abs, tol=0.5e-3 * settings.dt)

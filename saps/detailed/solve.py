@@ -435,6 +435,9 @@ def _result(model, t, ch, loss, profile, step_hook, *, duration, dt, settle, T, 
                            ("semi-active (zero force)" if model.semi_active else "passive"))
     meta = {"wall_time_s": wall, "real_time_factor": T / wall if wall > 0 else float("inf"),
             "simulated_time_s": T, "n_steps": n_steps, "contact_loss": loss_kept,
+            # the solver time of row 0 (the end of the lead-in; without one, t_1 = dt:
+            # the solver stores no initial row)
+            "start_time_s": float(t[keep][0]),
             "track_source": getattr(profile, "source", "perfect track"),
             "vehicle": model.params.source, "vehicle_digest": model.params.digest,
             "model": model.summary()}
