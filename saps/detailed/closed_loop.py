@@ -70,7 +70,10 @@ def _reduced_layout(q_sub, v_sub, sign):
 class SampledSAPSHook:
     """``hook(t, model)`` for :func:`simulate_detailed`: LQG + dampers at rate 1/h.
 
-    Each sampling instant is recorded in :attr:`rec` (a :class:`saps.run.Recorder`):
+    Each sampling instant is recorded in :attr:`rec` (a :class:`saps.run.Recorder`),
+    the end of the run ``T`` too when it is one (:func:`simulate_detailed`
+    calls the hook once more after the last step, so that the last output
+    row ``t_N`` has its own sample, as every other row):
     ``u_ref``, ``f_demand``, ``x_hat``, the raw rigid coordinates ``q``,
     ``v`` of :func:`true_reduced_state` (laid out by :meth:`true_states`) and
     the damper forces set, ``force``.  That makes :attr:`rec` the run's force
@@ -243,10 +246,11 @@ def simulate_detailed_case(params: VehicleParams, settings: RunSettings, design=
             again.meta["newton_rerun"] = why
             again.meta["wall_time_s"] = _time.perf_counter() - wall0
             return again
+        t_abs = res.t + res.meta["start_time_s"]         # the solver's time of each row
         if ramp is not None:
-            res.channels["speed"] = np.asarray(ramp.speed(res.t + settle), float)
+            res.channels["speed"] = np.asarray(ramp.speed(t_abs), float)
         if hook is not None and len(hook.rec):
-            rec, t_abs = hook.rec, res.t + settle
+            rec = hook.rec
             # the sample held at each output time: the solver's time drifts off the grid
             # k dt by more than round-off over a long run, hence half a thousandth of a step
             held = rec.sample_index(t_abs, tol=0.5e-3 * settings.dt)
