@@ -53,6 +53,27 @@ class _Once(argparse.Action):
         setattr(namespace, self.dest, values)
 
 
+class _Append(argparse._AppendAction):
+    """A repeatable option (``--fault``, ``--perturb``); recorded as given."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        namespace.__dict__.setdefault("_given", set()).add(self.dest)
+        super().__call__(parser, namespace, values, option_string)
+
+
+def _given(args, dest: str) -> bool:
+    """Whether the command line gave the option of ``dest`` (else it holds its default)."""
+    return dest in getattr(args, "_given", ())
+
+
+def _not_applicable(args, dest: str, why: str, allowed: str, value=None, to: str = ""):
+    """Refuse option ``dest``: given, but without effect on what the command does
+    (an option is never silently ignored).  Exit 2 naming the option and why."""
+    raise SapsInputError(f"does not apply{' to ' + to if to else ''}: {why}", key=dest,
+                         value=getattr(args, dest, None) if value is None else value,
+                         allowed=allowed)
+
+
 def _option_of(parser: argparse.ArgumentParser | None, key: str | None) -> str | None:
     """The option (or positional's name) of ``parser`` that sets parameter ``key``."""
     if parser is None or not key:
@@ -133,6 +154,99 @@ def _case(args, **fields):
     return Case(**opts)
 
 
+def _controller_kind(case) -> str | None:
+    """The controller kind of a resolved case (:data:`saps.controllers.KINDS`),
+    ``None`` for the passive vehicle; as :func:`saps.run.design_controller`
+    reads it, without designing."""
+    if case.passive:
+        return None
+    from .controllers import resolve
+    if case.controller == "custom":                      # --weights
+        from .schedule import TABLE_SEP
+        return "scheduled" if any(TABLE_SEP in k for k, _ in case.weights) else "lqg"
+    return resolve(case.controller).kind
+
+
+#: the case options that act only on a controlled vehicle
+_CONTROLLER_OPTIONS = ("design_model", "design_speed_kmh", "sensor_sigma", "estimator",
+                       "dampers", "lag", "lag_time", "sensor_noise", "mr_command", "faults",
+                       "fallback", "d_min")
+#: the case options whose effect depends on the case (checked by _inactive), in the
+#: order they are reported
+_CASE_RULES = (*_CONTROLLER_OPTIONS, "suspension", "seed")
+_PASSIVE = ("it acts on the controller and its dampers, and the passive vehicle has neither "
+            "(it runs the vehicle file's passive primary dampers)")
+_LAG_FREE = {"active": "the ideal actuator applies the reference force without the Eq. 3 lag",
+             "mr": "the MR dampers have their own dynamics (the vehicle file's [mr_damper]), "
+                   "not the lag of Eq. 3"}
+
+
+def _inactive(dest: str, case, kind: str | None) -> tuple[str, str] | None:
+    """Why option ``dest`` has no effect on the checked, resolved ``case`` of
+    controller ``kind``, and where it would: ``(why, allowed)``; ``None`` when
+    it acts.  The one list of what acts where (``saps run``, ``saps design``,
+    ``saps sweep``)."""
+    if dest in _CONTROLLER_OPTIONS and kind is None:
+        return _PASSIVE, "with a controller"
+    if dest == "design_speed_kmh" and kind in ("skyhook", "scheduled"):
+        return ((f"a {kind} controller has no design speed: "
+                 + ("it designs its LQG and Kalman filter at every speed of its grid"
+                    if kind == "scheduled" else "it has no Kalman filter and no track model")),
+                "an lqg or hinf controller")
+    if dest == "sensor_sigma" and kind == "skyhook":
+        return ("a skyhook controller has no Kalman filter (it integrates the bogie "
+                "accelerations)", "an lqg, scheduled or hinf controller")
+    if dest == "estimator" and kind not in ("lqg", "scheduled"):
+        return (f"it chooses the state of the LQR state feedback, and a {kind} controller "
+                "has none", "an lqg or scheduled controller")
+    if dest in ("lag", "lag_time") and case.dampers != "semi-active":
+        return _LAG_FREE[case.dampers], "with --dampers semi-active"
+    if dest == "mr_command" and case.dampers != "mr":
+        return "the command law is the MR dampers'", "with --dampers mr"
+    if dest == "fallback" and not case.faults:
+        return "a fallback acts only on a detected fault", "with --fault SPEC"
+    if dest == "d_min" and case.dampers != "semi-active":
+        return ("it sets the off-state of the ideal semi-active dampers",
+                "with --dampers semi-active")
+    if dest == "suspension" and case.model != "detailed":
+        return (f"it chooses the element path of the nonlinear detailed model; the "
+                f"{case.model} plant has only one", "with --model detailed")
+    if dest == "seed" and not _random_track(case.track) and not (kind and case.sensor_noise):
+        return (f"the track {case.track!r} is not random and there is no sensor noise: "
+                "every seed gives the same run", "a random track (a spectrum, a slab term, "
+                "vehicle) or --sensor-noise > 0 with a controller")
+    return None
+
+
+def _random_track(spec: str) -> bool:
+    """Whether a track spec draws random numbers (the seed matters)."""
+    from .track import parse_track_spec
+    return parse_track_spec(spec).kind not in ("harmonic", "csv")
+
+
+def _refuse_inactive(args, cases, what: str = "", controller="--controller NAME (or --weights)"):
+    """Refuse every case option given on the command line that acts on none of
+    ``cases`` (checked, resolved), naming it and why (:func:`_inactive`);
+    ``what`` names several cases (``"any case of this sweep"``), ``controller``
+    the option that gives a controller."""
+    kinds: dict = {}
+    for dest in _CASE_RULES:
+        if not _given(args, dest):
+            continue
+        why = None
+        for c in cases:
+            if c.controller not in kinds:
+                kinds[c.controller] = _controller_kind(c)
+            why = _inactive(dest, c, kinds[c.controller])
+            if why is None:
+                break
+        if why is not None:
+            reason, allowed = why
+            if reason == _PASSIVE:
+                allowed = f"with {controller}"
+            _not_applicable(args, dest, reason, allowed, to=what)
+
+
 # ----------------------------------------------------------------- commands
 def _mode_figures(args, modes, drawing_of):
     """--plot DIR: a picture per mode in 0-20 Hz; --animate N: a GIF of mode N."""
@@ -157,6 +271,12 @@ def cmd_modes(args):
     from .reduced import build_reduced
     p = _vehicle(args)
     validate.positive("fmax", args.fmax, "Hz")
+    if args.model != "detailed":
+        for dest, why in (("speed_kmh", "has no creep forces: its modes do not depend on the "
+                                        "speed"), ("fmax", "lists all its 7 modes")):
+            if _given(args, dest):
+                _not_applicable(args, dest, f"the {args.model} model {why} (the option is for "
+                                "the detailed model)", "with --model detailed")
     if args.plot:
         validate.output_folder("plot", args.plot)
     if args.model == "detailed":
@@ -205,13 +325,9 @@ def cmd_run(args):
     from .run import run_summary, simulate_case
     from .run import evaluate as evaluate_run
     p = _vehicle(args)
+    _run_speed(args)
     case = _case(args).resolved().check()
-    if case.passive:
-        for name in ("faults", "fallback", "d_min", "mr_command"):
-            if getattr(args, name, None) is not None:
-                raise SapsInputError("acts on the controller and its dampers: the passive "
-                                     "vehicle has neither", key=name, value=getattr(args, name),
-                                     allowed="with --controller NAME")
+    _refuse_inactive(args, [case])
     out = None
     if args.out:
         out = validate.output_folder("out", args.out)
@@ -264,6 +380,26 @@ def cmd_run(args):
     return 0
 
 
+def _run_speed(args):
+    """``--speed``, or the first speed of ``--speed-profile`` (the run starts
+    there): the run has one speed at its start, given once."""
+    profile = args.speed_profile
+    if profile is None:
+        if args.speed_kmh is None:
+            raise SapsInputError("the run needs a speed", key="speed_kmh",
+                                 allowed="--speed KMH, or a ramp --speed-profile V0:V1:T[:T0]")
+        return
+    from .speed_profile import parse_speed_profile
+    parse_speed_profile(profile, key="speed_profile")        # a bad profile: its own error
+    v0 = float(profile.split(":")[0])
+    if args.speed_kmh is None:
+        args.speed_kmh = v0
+    elif not np.isclose(args.speed_kmh, v0, rtol=1e-12, atol=0.0):
+        _not_applicable(args, "speed_kmh", f"the run follows --speed-profile {profile}, which "
+                        f"starts at {v0:g} km/h", f"--speed {v0:g} (the ramp's start), or no "
+                        "--speed")
+
+
 def cmd_design(args):
     from .run import design_controller
     p = _vehicle(args)
@@ -272,7 +408,9 @@ def cmd_design(args):
         raise SapsInputError("the passive vehicle has no controller to design",
                              key="controller", value="passive",
                              allowed="a preset (cz, ctheta, q, tz, ttheta, Q1, Q2, ...) or --weights")
-    design = design_controller(case.check(), p)
+    case = case.check()
+    _refuse_inactive(args, [case])
+    design = design_controller(case, p)
     out = validate.finite_result(design.summary(), "the design summary")
     if args.json:
         _emit_json(out)
@@ -309,6 +447,13 @@ def cmd_tune(args):
             raise SapsInputError("bad preset name", key="name", value=args.name,
                                  allowed="letters, digits, _ . + - (up to 64), not passive or "
                                          "a paper preset (" + ", ".join(PAPER_PRESETS) + ")")
+        if not args.write:
+            _not_applicable(args, "name", "it names the preset that --write stores; without "
+                            "--write nothing is stored", "with --write")
+    if args.controller != "lqg" and _given(args, "preset"):
+        _not_applicable(args, "preset", f"it chooses the LQG weights tuned (Q1 or Q2); "
+                        f"--controller {args.controller} tunes the {args.controller} "
+                        "controller's own parameters", "with --controller lqg (the default)")
     speed = validate.speed_kmh("speed", args.speed) / 3.6
     if args.controller == "lqg":
         tuner = Tuner(p, TuneSettings(preset=args.preset, model=args.model, seeds=seeds,
@@ -318,7 +463,7 @@ def cmd_tune(args):
         from .tune import tune_controller_kind
         if args.design_model is not None:
             raise SapsInputError("a skyhook or hinf preset keeps its own design model",
-                                 key="design-model", value=args.design_model,
+                                 key="design_model", value=args.design_model,
                                  allowed="only with --controller lqg")
         kind_settings = TuneSettings(preset="Q1", model=args.model, seeds=seeds,
                                      duration=args.duration, speed=speed)
@@ -438,7 +583,7 @@ def cmd_calibrate(args):
         except ValueError:
             beam_f = float("nan")
         if not (np.isfinite(beam_f) and beam_f > 0):
-            raise SapsInputError("bad beam frequency", key="beam-frequency",
+            raise SapsInputError("bad beam frequency", key="beam_frequency",
                                  value=args.beam_frequency,
                                  allowed="a frequency > 0 Hz, or 'vehicle'")
     r = calibrate_beam(p, fe_damping=args.fe_damping, duration=args.duration, seed=args.seed,
@@ -494,17 +639,15 @@ def cmd_sweep(args):
     design_models = _parse_names("design_model", args.design_model)
     if args.jobs is not None:
         validate.integer("jobs", args.jobs, lo=1)
+    _jobs_or_scheduler(args)
     crossed = ("model", "speed_kmh", "seed", "controller", "design_model", "payload", "lag_time")
     # the controller options (faults, fallback, off-state, MR law) are read with a
-    # controller of the sweep: a passive case has none and would drop them
+    # controller of the sweep: a passive case has none and drops them (an option that
+    # acts on no case of the sweep is refused below)
     active = [c for c in controllers if c != "passive"]
-    if not active:
-        for opt, given in (("fault", args.faults), ("fault-cases", args.fault_cases),
-                           ("d-min", args.d_min), ("fallback", args.fallback)):
-            if given:
-                raise SapsInputError("acts on the controller and its dampers: the passive "
-                                     "vehicle has neither", key=opt, value=given,
-                                     allowed="with --controllers NAME,... (not only passive)")
+    if not active and args.fault_cases is not None:
+        _not_applicable(args, "fault_cases", _PASSIVE,
+                        "with --controllers NAME,... (not only passive)")
     base = _case(argparse.Namespace(**{k: v for k, v in vars(args).items()
                                        if k not in crossed}),
                  **({"controller": active[0]} if active else {}))
@@ -521,6 +664,8 @@ def cmd_sweep(args):
                                   **{**options, "faults": faults, "payload": F, "lag_time": T})
     validate.case_count("cases", len(cases))
     cases = list(dict.fromkeys(cases))
+    _refuse_inactive(args, cases, "any case of this sweep",
+                     controller="--controllers NAME,... (not only passive)")
     s = run_sweep(cases, args.out, vehicle=args.vehicle, jobs=args.jobs,
                   scheduler=args.scheduler, progress=not args.no_progress,
                   retry_failed=args.retry_failed,
@@ -530,6 +675,13 @@ def cmd_sweep(args):
     else:
         print(format_summary(s))
     return 130 if s.interrupted else (EXIT_SIMULATION if s.failed else 0)
+
+
+def _jobs_or_scheduler(args):
+    """``--jobs`` counts local worker processes: with ``--scheduler`` there are none."""
+    if args.scheduler is not None and _given(args, "jobs"):
+        _not_applicable(args, "jobs", "with --scheduler the Dask cluster's workers run the "
+                        "cases, no local worker process", "--jobs N without --scheduler")
 
 
 def _knob_values(name, text):
@@ -569,6 +721,7 @@ def cmd_results(args):
                              key="dir", value=str(store.path),
                              allowed="a folder written by `saps sweep --out DIR` (or DIR/store "
                                      "of `saps paper --out DIR`)")
+    checked = _store_vehicle(store, args) if args.vehicle is not None else None
     if args.repair:
         r = store.repair_manifest()
         print(f"rebuilt {store.path / 'manifest.json'} from the case files: {r['listed']} cases "
@@ -582,11 +735,47 @@ def cmd_results(args):
             print("  cases that were never started are not in the case files: rerun the "
                   "sweep command to list and run them", file=sys.stderr)
     rep = store.report()
+    if checked is not None:
+        rep["vehicle_check"] = checked
     if args.json:
         _emit_json(rep)
     else:
         print(format_report(rep))
+        if checked is not None:
+            print(f"the results are of {checked['vehicle']} (digest {checked['digest']})")
     return 0
+
+
+def _store_vehicle(store, args) -> dict:
+    """``saps results DIR --vehicle FILE``: the store's results must be of FILE
+    (its digest: the manifest's, else every readable case file's); refused
+    before anything is read further or repaired."""
+    from .run import vehicle_digest
+    from .store import CorruptCase, StoreError
+    p = _vehicle(args)
+    digest = vehicle_digest(p)
+    try:
+        manifest = store.manifest()
+    except StoreError:                                 # unreadable: the case files tell
+        manifest = None
+    if manifest is not None:
+        found = {manifest.get("vehicle_digest"): manifest.get("vehicle")}
+    else:
+        found = {}
+        for cid in store.case_ids():
+            try:
+                rec = store.read_case(cid, check_arrays=False)
+            except (FileNotFoundError, CorruptCase):   # not listed by a repair either
+                continue
+            found.setdefault(rec.get("vehicle_digest"), rec.get("vehicle"))
+    found.pop(None, None)                            # a case failed before its vehicle loaded
+    if set(found) != {digest}:
+        held = ", ".join(f"{v} (digest {d})" for d, v in found.items()) or "no vehicle recorded"
+        raise SapsInputError(f"the store's results are not of this vehicle file: they are of "
+                             f"{held}", key="vehicle", value=f"{p.source} (digest {digest})",
+                             allowed="the vehicle file the store was computed with, or no "
+                                     "--vehicle")
+    return {"vehicle": p.source, "digest": digest}
 
 
 def cmd_paper(args):
@@ -594,6 +783,7 @@ def cmd_paper(args):
     from .paper import build_report, run_paper
     seeds = _parse_seeds(args.seeds, key="seeds")
     validate.duration("duration", args.duration)
+    _jobs_or_scheduler(args)
     out = validate.output_folder("out", args.out)
     for name in ("report.html", "report.pdf", "paper.json"):
         validate.output_file("out", out / name)
@@ -620,6 +810,7 @@ def cmd_study(args):
                              key="kind", value=cfg.get("kind"), allowed=args.name)
     if args.jobs is not None:
         validate.integer("jobs", args.jobs, lo=1)
+    _jobs_or_scheduler(args)
     out = validate.output_folder("out", args.out)
     for name in ("report.html", "report.pdf", "robustness.json", "stability.json"):
         validate.output_file("out", out / name)
@@ -681,6 +872,10 @@ def cmd_track(args):
     if args.slab_amplitude is not None:
         slab = validate.in_range("slab_amplitude", args.slab_amplitude, 0.0,
                                  track.SLAB_AMPLITUDE_MAX, unit="m") or None
+    if args.vehicle is not None and not slab:
+        _not_applicable(args, "vehicle", "the profile takes only the slab length "
+                        "(track.slab_length) from the vehicle file, and it has no slab term",
+                        "with --slab-amplitude M > 0")
     length, dx = validate.track_grid(args.length, args.dx)
     validate.integer("seed", args.seed, lo=0)
     out = validate.output_file("out", args.out)
@@ -698,8 +893,10 @@ def cmd_track(args):
 
 def cmd_comfort(args):
     from . import comfort
-    if args.vehicle:
-        _vehicle(args)          # the vehicle is not needed, but a given file is checked
+    if args.vehicle is not None:
+        _not_applicable(args, "vehicle", "the comfort of measured or simulated accelerations "
+                        "(EN 12299 weighting, Sperling) does not depend on the vehicle",
+                        "no --vehicle (the CSV is all the input)")
     bands = _parse_bands(args.bands)
     report = comfort.comfort_of_csv(args.file, bands=bands)
     if args.json:
@@ -722,6 +919,10 @@ def cmd_scan(args):
         validate.speed_kmh("speed_kmh", v)
     wavelength = validate.positive("wavelength", args.wavelength, "m")
     amplitude = validate.positive("amplitude", args.amplitude, "m")
+    if args.model != "detailed" and _given(args, "at_speed"):
+        _not_applicable(args, "at_speed", f"the {args.model} model is linear, with no speed "
+                        "to linearise at (the option is for the detailed model)",
+                        "with --model detailed")
     note = ""
     if args.model == "detailed":
         # one linearisation at --at-speed (the creep damping f11/V is the only speed
@@ -793,21 +994,21 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--version", action="version", version=f"saps {__version__}")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
-    def add(name, help_, func):
+    def add(name, help_, func, vehicle="vehicle file (TOML); default models/hs_trailer.toml"):
         sp = sub.add_parser(name, help=help_, description=help_)
         sp.register("action", None, _Once)           # an option twice is an error
         sp.register("action", "store", _Once)
-        sp.add_argument("--vehicle", metavar="FILE", default=None,
-                        help="vehicle file (TOML); default models/hs_trailer.toml")
+        sp.register("action", "append", _Append)
+        sp.add_argument("--vehicle", metavar="FILE", default=None, help=vehicle)
         sp.set_defaults(func=func, _parser=sp)
         return sp
 
     sp = add("modes", "modal analysis: frequencies, damping ratios, participation", cmd_modes)
     sp.add_argument("--model", choices=("classic", "coupling", "detailed"), default="coupling")
     sp.add_argument("--speed", dest="speed_kmh", type=float, default=230.0, metavar="KMH",
-                    help="detailed model: speed for the creep forces (default 230)")
+                    help="detailed model only: speed for the creep forces (default 230)")
     sp.add_argument("--fmax", type=float, default=20.0, metavar="HZ",
-                    help="detailed model: highest frequency listed (default 20)")
+                    help="detailed model only: highest frequency listed (default 20)")
     sp.add_argument("--undamped", action="store_true", help="undamped modes (K, M only)")
     sp.add_argument("--json", action="store_true", help="print one JSON object")
     sp.add_argument("--plot", metavar="DIR", help="write a picture of each mode in 0-20 Hz")
@@ -817,9 +1018,11 @@ def build_parser() -> argparse.ArgumentParser:
     def add_design(sp):
         sp.add_argument("--design-model", choices=("coupling", "classic"), default="coupling")
         sp.add_argument("--design-speed", dest="design_speed_kmh", type=float, default=230.0,
-                        metavar="KMH", help="speed of the Kalman process-noise model (default 230)")
+                        metavar="KMH", help="speed of the Kalman process-noise model of the lqg and "
+                             "hinf kinds (default 230)")
         sp.add_argument("--sensor-sigma", type=float, default=0.02, metavar="M/S2",
-                        help="accelerometer noise assumed by the Kalman filter (default 0.02)")
+                        help="accelerometer noise assumed by the Kalman filter (default 0.02; "
+                             "not skyhook)")
         sp.add_argument("--rate", type=float, default=1000.0, metavar="HZ",
                         help="controller (and sampling) rate, default 1000 Hz")
 
@@ -884,14 +1087,16 @@ def build_parser() -> argparse.ArgumentParser:
     add_knobs(sp)
     sp.add_argument("--speed-profile", dest="speed_profile", default=None, metavar="V0:V1:T[:T0]",
                     help="a speed ramp from V0 to V1 km/h over T s (after T0 s at V0); "
-                         "--speed is then ignored (the run starts at V0)")
+                         "the run starts at V0 (--speed may be left out)")
     sp.add_argument("--estimator", choices=("kalman", "true"), default="kalman",
                     help="state for the LQR: Kalman estimate, or the true state (diagnostic)")
-    sp.add_argument("--speed", dest="speed_kmh", type=float, required=True, metavar="KMH",
-                    help="{:g}..{:g} km/h".format(*validate.SPEED_KMH))
+    sp.add_argument("--speed", dest="speed_kmh", type=float, default=None, metavar="KMH",
+                    help="{:g}..{:g} km/h; needed unless --speed-profile".format(
+                        *validate.SPEED_KMH))
     sp.add_argument("--duration", type=float, default=60.0, metavar="S",
                     help="{:g}..{:g} s (default 60)".format(*validate.DURATION))
-    sp.add_argument("--seed", type=int, default=1, metavar="N")
+    sp.add_argument("--seed", type=int, default=1, metavar="N",
+                    help="of a random track and the sensor noise (default 1)")
     sp.add_argument("--track", default=DEFAULT_TRACK, metavar="SPEC",
                     help=f"track spec (default {DEFAULT_TRACK}); see docs/track.md")
     sp.add_argument("--json", action="store_true")
@@ -907,7 +1112,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="what is tuned: the LQG weights of --preset (default), the modal "
                          "skyhook gains c_z, c_theta, or the H-infinity performance gain and "
                          "8-16 Hz peak (each design checked as it would run)")
-    sp.add_argument("--preset", choices=("Q1", "Q2"), default="Q2")
+    sp.add_argument("--preset", choices=("Q1", "Q2"), default="Q2",
+                    help="the LQG weights tuned (--controller lqg; default Q2)")
     sp.add_argument("--model", default="coupling",
                     help="tuning plant: coupling, classic, detailed or detailed-linear")
     sp.add_argument("--speed", type=float, default=230.0, metavar="KMH",
@@ -920,10 +1126,12 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--write", action="store_true",
                     help="store the result as PRESET-tuned (or --name) in models/controllers.toml")
     sp.add_argument("--name", default=None, metavar="NAME",
-                    help="preset name for --write (default PRESET-tuned)")
+                    help="preset name for --write (default PRESET-tuned); only with --write")
     sp.add_argument("--json", action="store_true")
 
-    sp = add("track", "synthesize a vertical track profile and write it as CSV", cmd_track)
+    sp = add("track", "synthesize a vertical track profile and write it as CSV", cmd_track,
+             vehicle="vehicle file whose track.slab_length the slab term takes (with "
+                     "--slab-amplitude > 0); default models/hs_trailer.toml")
     sp.add_argument("--spectrum", required=True, metavar="NAME",
                     help="german-low, german-high, chinese-ballastless, fra-1..fra-6")
     sp.add_argument("--slab-amplitude", type=float, default=None, metavar="M",
@@ -936,7 +1144,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--seed", type=int, default=1, metavar="N")
     sp.add_argument("--out", required=True, metavar="FILE.csv")
 
-    sp = add("comfort", "ride comfort (EN 12299 N_MVz, Sperling Wz, band RMS) of a CSV", cmd_comfort)
+    sp = add("comfort", "ride comfort (EN 12299 N_MVz, Sperling Wz, band RMS) of a CSV", cmd_comfort,
+             vehicle="not used: the comfort of a CSV does not depend on the vehicle (refused)")
     sp.add_argument("file", metavar="FILE.csv", help="time column [s] + acceleration columns [m/s^2]")
     sp.add_argument("--bands", default="1-8,8-16", metavar="LO-HI,...")
     sp.add_argument("--json", action="store_true")
@@ -963,13 +1172,16 @@ def build_parser() -> argparse.ArgumentParser:
                     metavar="KMH")
     sp.add_argument("--sensor-sigma", type=float, default=0.02, metavar="M/S2")
     sp.add_argument("--out", metavar="DIR", required=True, help="the result store folder")
-    sp.add_argument("--jobs", type=int, default=None, metavar="N", help="default: all cores")
+    sp.add_argument("--jobs", type=int, default=None, metavar="N",
+                    help="local worker processes (default: all cores; not with --scheduler)")
     sp.add_argument("--scheduler", metavar="ADDRESS", help="a Dask distributed scheduler")
     sp.add_argument("--retry-failed", action="store_true")
     sp.add_argument("--no-progress", action="store_true")
     sp.add_argument("--json", action="store_true")
 
-    sp = add("results", "list what a result store holds and what is missing", cmd_results)
+    sp = add("results", "list what a result store holds and what is missing", cmd_results,
+             vehicle="check that the store's results are of this vehicle file (exit 2 if "
+                     "not); default: no check")
     sp.add_argument("dir", metavar="DIR")
     sp.add_argument("--repair", action="store_true",
                     help="rebuild DIR/manifest.json from the case files first")
@@ -1031,7 +1243,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--model", choices=("classic", "coupling", "detailed"), default="coupling")
     sp.add_argument("--speeds", dest="speed_kmh", default="150:350:5", metavar="A:B:STEP")
     sp.add_argument("--at-speed", type=float, default=230.0, metavar="KMH",
-                    help="detailed model: the speed it is linearised at (default 230)")
+                    help="detailed model only: the speed it is linearised at (default 230)")
     sp.add_argument("--wavelength", type=float, default=5.45, metavar="M")
     sp.add_argument("--amplitude", type=float, default=1e-3, metavar="M")
     sp.add_argument("--json", action="store_true")
