@@ -604,6 +604,7 @@ def cmd_paper(args):
     rep = build_report(out, out / "report.html", vehicle=args.vehicle)
     _report_gaps(rep)
     s = r["sweep"]
+    _report_worker_deaths("saps paper", s)
     print(f"saps paper: {r['n_cases']} cases ({s.skipped} already done, {s.ok} run, {s.failed} failed) "
           f"on the {args.plant} plant; report {rep.html} (and .pdf); wall time "
           f"{time.perf_counter() - t0:.0f} s")
@@ -628,12 +629,21 @@ def cmd_study(args):
                   progress=not args.no_progress)
     html = build_study_report(out, out / "report.html", vehicle=args.vehicle)
     s, gaps = r["sweep"], study_gaps(out, vehicle=args.vehicle)
+    _report_worker_deaths(f"saps study {args.name}", s)
     print(f"saps study {args.name}: {r['n_cases']} cases ({s.skipped} already done, {s.ok} run, "
           f"{s.failed} failed, of which {gaps['diverged']} diverged runs in all: unstable "
           f"closed loops, reported as such); report {html} (and .pdf); wall time "
           f"{time.perf_counter() - t0:.0f} s (all invocations: {r['meta']['wall_time_s']:.0f} s)")
     return 130 if s.interrupted else (EXIT_SIMULATION if gaps["failed"] or gaps["missing"]
                                       else 0)
+
+
+def _report_worker_deaths(name, summary):
+    """Each worker process of the sweep that died, on stderr (``saps sweep``
+    has them in its summary)."""
+    from .sweep import format_worker_deaths
+    for line in format_worker_deaths(summary):
+        print(f"{name}: warning: {line}", file=sys.stderr)
 
 
 def _report_gaps(rep):

@@ -44,14 +44,22 @@ worker, the number of jobs or the order of completion.
 
 Failures: an exception inside a case (bad controller, divergence, a model
 that is not available) is stored as a ``failed`` case and kept on reruns
-(``retry_failed=True`` runs them again); a case lost to the infrastructure
-(a worker process that died, a Dask worker that was killed) is stored as
+(``retry_failed=True`` runs them again).  A local worker process that dies
+(``kill -9``, the out-of-memory killer, a segfault), before or after the
+first case has finished, is reported in ``SweepSummary.worker_deaths`` (the
+worker, its signal or exit status, the cases it was running); the pool is
+restarted and the unfinished cases run again, at most twice per sweep, after
+which they are stored as failed with that cause.  A case lost to the
+infrastructure that way (or on a Dask worker that was killed) is stored as
 failed with ``error.retryable = true`` and is run again by the next sweep.
 
 Local worker processes are *spawned* (not forked), so a script that calls
 :func:`run_sweep` with ``jobs > 1`` must guard its top level with
 ``if __name__ == "__main__":`` (as for any spawned multiprocessing); the
-``saps`` command and ``python -c`` need nothing.
+``saps`` command and ``python -c`` need nothing.  A worker that finds itself
+in such a script's unguarded top level says so and exits
+(:data:`MAIN_GUARD_STATUS`), and the sweep raises :class:`SapsError` with
+that hint.
 """
 
 from __future__ import annotations
@@ -406,15 +414,27 @@ class SweepSummary:
     backend: str = "inline"
     failed_ids: list = field(default_factory=list)
     worker_restarts: int = 0
+    worker_deaths: list = field(default_factory=list)   # reports of workers that died
     removed_temporary: int = 0
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
 
 
+def format_worker_deaths(s: SweepSummary) -> list[str]:
+    """One line per broken pool of a sweep: the worker that died, how, and
+    what became of the unfinished cases."""
+    return [f"{d['message']}; " + (
+        f"the pool was restarted and its {len(d['unfinished'])} unfinished case(s) "
+        "handed out again" if d["restarted"] else
+        f"{len(d['unfinished'])} unfinished case(s) recorded as failed (retryable: the "
+        "next sweep runs them again)") for d in s.worker_deaths]
+
+
 def format_summary(s: SweepSummary) -> str:
     """The closing lines of ``saps sweep``."""
-    lines = [f"saps sweep: {s.total} cases in {s.store}: {s.skipped} already there, "
+    lines = [*format_worker_deaths(s),
+             f"saps sweep: {s.total} cases in {s.store}: {s.skipped} already there, "
              f"{s.ran} run now ({s.ok} ok, {s.failed} failed) in {s.wall_time_s:.1f} s "
              f"({s.backend}, {s.jobs} worker{'s' if s.jobs != 1 else ''})"]
     if s.failed:
@@ -496,10 +516,16 @@ def keep_freed_memory() -> bool:
     return bool(mallopt(_M_TRIM_THRESHOLD, 2**31 - 1) and mallopt(_M_MMAP_MAX, 0))
 
 
-def _worker_init():
+#: (in a pool worker) the pool's job slots, see :func:`_run_job`
+_SLOTS = None
+
+
+def _worker_init(slots=None):
+    global _SLOTS
     # Ctrl-C goes to the whole process group: only the parent handles it
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     keep_freed_memory()
+    _SLOTS = slots
 
 
 class SideJob:
@@ -649,6 +675,7 @@ def run_sweep(cases: Iterable[Case], store: ResultStore | str | Path, *, vehicle
     Ctrl-C or SIGTERM cancels what is pending and returns with
     ``interrupted=True``; everything finished is in the store.
     """
+    _check_not_bootstrapping()
     wall0 = time.perf_counter()
     params = _vehicle(vehicle)
     digest = vehicle_digest(params)
@@ -762,7 +789,7 @@ def run_sweep(cases: Iterable[Case], store: ResultStore | str | Path, *, vehicle
                             done(out, cid)
                         queue[:0] = plan_jobs(follow(), 1)
                 elif todo:
-                    summary.worker_restarts = _run_pool(
+                    summary.worker_restarts, summary.worker_deaths = _run_pool(
                         plan_jobs(todo, summary.jobs), params, digest, summary.jobs, done,
                         more=lambda: plan_jobs(follow(), summary.jobs))
         except KeyboardInterrupt:
@@ -777,14 +804,26 @@ def run_sweep(cases: Iterable[Case], store: ResultStore | str | Path, *, vehicle
     return summary
 
 
-def _run_pool(todo, params, digest, jobs, done, max_restarts: int = 2, more=list) -> int:
+def _run_pool(todo, params, digest, jobs, done, max_restarts: int = 2, more=list):
     """Local processes, at most ``jobs`` jobs of :func:`plan_jobs` (a case or
     a batch, lists of ``(case id, case)``) handed out at a time (so a stop
-    waits for the running jobs only); a pool whose worker died (segfault,
-    OOM) is restarted and the unfinished jobs resubmitted (at most
-    ``max_restarts`` times).  ``more()``, called after each finished job,
-    returns jobs to hand out before the others (the sweep's follow-ups).
-    The workers run their BLAS on one thread (:func:`_single_threaded_children`)."""
+    waits for the running jobs only).  ``more()``, called after each finished
+    job, returns jobs to hand out before the others (the sweep's follow-ups).
+    The workers run their BLAS on one thread (:func:`_single_threaded_children`).
+
+    A worker that dies (``kill -9``, the out-of-memory killer, a segfault),
+    before or after the first case has finished, breaks the pool: it is
+    restarted and the unfinished jobs are handed out again, at most
+    ``max_restarts`` times; at the next death every unfinished case is
+    recorded as failed (retryable) with the cause.  Each death is reported
+    (:func:`_worker_death`).  Workers that could not start at all (exited
+    with an error before running any job of the first pool: the missing
+    main guard of a script, :data:`MAIN_GUARD_STATUS`, or a broken
+    installation) raise :class:`SapsError` instead, since a new pool would
+    fail the same way.
+
+    Returns ``(restarts, deaths)``: the number of restarts and the death
+    reports."""
     ctx = multiprocessing.get_context("spawn")       # no fork of a threaded parent
     with _single_threaded_children():
         return _run_pool_spawned(ctx, todo, params, digest, jobs, done, max_restarts, more)
@@ -792,37 +831,52 @@ def _run_pool(todo, params, digest, jobs, done, max_restarts: int = 2, more=list
 
 def _run_pool_spawned(ctx, todo, params, digest, jobs, done, max_restarts, more=list):
     pending = list(todo)
-    restarts = 0
+    restarts, deaths = 0, []
     while pending:
+        # slot k: the pid of the worker running the job handed out in slot k (0: not yet)
+        slots = ctx.RawArray("q", jobs)
         ex = cf.ProcessPoolExecutor(max_workers=min(jobs, len(pending)), mp_context=ctx,
-                                    initializer=_worker_init)
+                                    initializer=_worker_init, initargs=(slots,))
+        # every worker started by the first submit, before the pool's manager
+        # thread (as for fork): when a worker dies while a later submit spawns
+        # another, the broken pool stops the workers it knew, then joins the
+        # new one, which runs a job and blocks for ever sending a result that
+        # nobody reads (seen here, CPython 3.11)
+        if hasattr(ex, "_safe_to_dynamically_spawn_children"):
+            ex._safe_to_dynamically_spawn_children = False
         queue, running, broken, broken_exc = list(pending), {}, [], None
+        free, procs = list(range(jobs)), {}
         finished = 0
 
         def submit():
             nonlocal broken_exc
             while queue and len(running) < jobs and not broken:
-                job = queue[0]
+                job, slot = queue[0], free[-1]
+                slots[slot] = 0
                 try:
-                    running[ex.submit(run_cases, [c for _, c in job], params)] = job
+                    fut = ex.submit(_run_job, slot, [c for _, c in job], params)
                 except cf.process.BrokenProcessPool as exc:
                     broken_exc = exc
-                    broken.append(queue.pop(0))
+                    broken.append((queue.pop(0), 0))
                     return
+                finally:                          # (workers are started by submit)
+                    procs.update(getattr(ex, "_processes", None) or {})
+                running[fut] = (job, free.pop())
                 queue.pop(0)
 
         def collect(fut):
             nonlocal broken_exc, finished
-            job = running.pop(fut)
+            job, slot = running.pop(fut)
             try:
                 outs = fut.result()
             except cf.process.BrokenProcessPool as exc:
-                broken.append(job)
+                broken.append((job, slots[slot]))
                 broken_exc = exc
                 return
             except Exception as exc:  # noqa: BLE001 (pickling errors etc.)
                 outs = [_failed_outside(c, digest, exc, "the worker could not run the case")
                         for _, c in job]
+            free.append(slot)
             finished += 1
             for out, (cid, _) in zip(outs, job):
                 done(out, cid)
@@ -856,25 +910,116 @@ def _run_pool_spawned(ctx, todo, params, digest, jobs, done, max_restarts, more=
             _kill_pool(ex)
             ex.shutdown(wait=True, cancel_futures=True)
             raise
-        ex.shutdown(wait=True)
+        ex.shutdown(wait=True)                 # (joins the workers: their exit codes are known)
         if not broken:
             break
-        if not finished:
-            raise SapsError(
-                "the sweep's worker processes died before finishing any case "
-                f"({broken_exc}). If run_sweep is called from a script, the script must "
-                "guard it with `if __name__ == \"__main__\":` (worker processes are "
-                "spawned and import the main module); otherwise run with jobs=1 to see "
-                "the error")
+        death = _worker_death(procs, broken, broken_exc)
+        deaths.append(death)
+        codes = [w["exitcode"] for w in death["workers"]]
+        if (not restarts and not finished and not any(pid for _, pid in broken)
+                and codes and all(c is not None and c > 0 for c in codes)):
+            raise SapsError(_start_failure(death))    # (no job started: a new pool fails too)
         restarts += 1
-        if restarts > max_restarts:
-            for cid, c in [x for job in broken + queue for x in job]:
+        unfinished = [job for job, _ in broken] + queue
+        death["restarted"] = restarts <= max_restarts
+        death["unfinished"] = [cid for job in unfinished for cid, _ in job]
+        if not death["restarted"]:
+            for cid, c in [x for job in unfinished for x in job]:
                 done(_failed_outside(c, digest, RuntimeError(
                     "a worker process died while this case was pending or running, "
-                    f"{restarts} times ({broken_exc})"), "worker crashed"), cid)
+                    f"{restarts} times (the last: {death['message']})"), "worker crashed"), cid)
             break
-        pending = broken + queue
-    return restarts
+        pending = unfinished
+    return restarts, deaths
+
+
+#: exit status of a worker that found itself importing a script's unguarded
+#: top level (``run_sweep`` called while multiprocessing bootstraps it)
+MAIN_GUARD_STATUS = 86
+
+
+def _check_not_bootstrapping():
+    """In a spawned worker that imports the main module, :func:`run_sweep`
+    was reached from that script's top level, which has no
+    ``if __name__ == "__main__":`` guard: say so on stderr and end this
+    worker with :data:`MAIN_GUARD_STATUS` (the parent reports it)."""
+    if getattr(multiprocessing.current_process(), "_inheriting", False):
+        main = getattr(sys.modules.get("__mp_main__"), "__file__", None) or "the main module"
+        print(f"saps: a sweep worker process, importing {main}, reached run_sweep: the "
+              "script needs `if __name__ == \"__main__\":` around its top level",
+              file=sys.stderr)
+        raise SystemExit(MAIN_GUARD_STATUS)
+
+
+def _exit_cause(exitcode) -> str:
+    """How a process ended, from its exit code (negative: the signal)."""
+    if exitcode is None:
+        return "died (exit status unknown)"
+    if exitcode < 0:
+        try:
+            name = signal.Signals(-exitcode).name
+        except ValueError:
+            name = "unknown signal"
+        more = ": kill -9 or the out-of-memory killer" if -exitcode == signal.SIGKILL else ""
+        return f"killed by signal {-exitcode} ({name}{more})"
+    if exitcode == MAIN_GUARD_STATUS:
+        return (f"exited with status {exitcode} (it imported the main module, whose top "
+                "level calls run_sweep)")
+    return f"exited with status {exitcode}"
+
+
+def _worker_death(procs: dict, lost, exc) -> dict:
+    """The report of a broken pool: which worker(s) died, how, and on which
+    cases.  ``procs`` are the pool's processes (pid -> Process, joined),
+    ``lost`` the unfinished jobs with the pid of the worker that had started
+    each (0: not started).  A worker that died by itself is one with an exit
+    code other than 0 and SIGTERM (which the pool sends to the others once
+    it is broken); if there is none (a worker stopped with ``kill``, or a
+    result that could not be read: ``exc``'s cause), every SIGTERM'd worker
+    is named."""
+    codes = {pid: p.exitcode for pid, p in procs.items()}
+    dead = [pid for pid, c in codes.items() if c not in (0, -signal.SIGTERM)]
+    by_itself = bool(dead)
+    dead = dead or [pid for pid, c in codes.items() if c == -signal.SIGTERM]
+    workers, idle = [], {}
+    for pid in dead:
+        ran = [cid for job, on in lost if on == pid for cid, _ in job]
+        workers.append({"pid": pid, "exitcode": codes[pid], "cause": _exit_cause(codes[pid]),
+                        "cases": ran})
+        if not ran:
+            idle.setdefault(workers[-1]["cause"], []).append(str(pid))
+
+    def who(pids, cause):
+        many = len(pids) > 1
+        verb = ("were " if many else "was ") if cause.startswith("killed") else ""
+        return f"worker process{'es' if many else ''} {', '.join(pids)} {verb}{cause}"
+    parts = [f"{who([str(w['pid'])], w['cause'])} while running case " + ", ".join(w["cases"])
+             for w in workers if w["cases"]]
+    parts += [f"{who(p, cause)} before {'they' if len(p) > 1 else 'it'} started a case"
+              for cause, p in idle.items()]
+    text = "; ".join(parts) or f"a worker process died ({exc})"
+    cause = [ln.strip("' ") for ln in str(getattr(exc, "__cause__", None) or "").splitlines()]
+    cause = [ln for ln in cause if ln]
+    if cause and not by_itself:
+        text += f" (the pool reported: {cause[-1]})"
+    return {"workers": workers, "message": text}
+
+
+def _start_failure(death: dict) -> str:
+    """The error of workers that could not start (see :func:`_run_pool`)."""
+    msg = f"the sweep's worker processes could not start: {death['message']}"
+    if any(w["exitcode"] == MAIN_GUARD_STATUS for w in death["workers"]):
+        return (msg + ". The script that calls run_sweep must guard its top level with "
+                "`if __name__ == \"__main__\":` (worker processes are spawned and import "
+                "the main module)")
+    return msg + " (its error is printed above, on stderr); run with jobs=1 to see it here"
+
+
+def _run_job(slot: int, cases, vehicle) -> list[dict]:
+    """:func:`run_cases` in a pool worker, which first writes its pid in the
+    job's slot (so that the sweep knows the cases of a worker that dies)."""
+    _SLOTS[slot] = os.getpid()
+    return run_cases(cases, vehicle)
 
 
 def _run_dask(todo, params, digest, scheduler, done, summary):

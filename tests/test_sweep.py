@@ -470,6 +470,151 @@ def test_follow_ups_join_the_sweep_once_their_sources_are_stored(tmp_path, jobs)
     assert all(store.state(case_id(c, DIGEST))[0] == "ok" for c in more)
 
 
+# ------------------------------------------------------------------ worker deaths
+def _workers(pid: int) -> list[int]:
+    """The spawned multiprocessing workers among the children of ``pid``."""
+    try:
+        with open(f"/proc/{pid}/task/{pid}/children") as fh:
+            children = [int(x) for x in fh.read().split()]
+    except OSError:
+        return []
+    out = []
+    for c in children:
+        try:
+            with open(f"/proc/{c}/cmdline", "rb") as fh:
+                if b"spawn_main" in fh.read():
+                    out.append(c)
+        except OSError:
+            pass
+    return out
+
+
+def _kill_workers(proc: subprocess.Popen, store: Path, n: int, killed: list,
+                  timeout: float = 60.0):
+    """SIGKILL up to ``n`` workers of ``proc`` while it runs, each as soon as
+    it appears (the first: before any case is stored); ``killed`` gets
+    ``(pid, cases stored then)``."""
+    t0 = time.monotonic()
+    while len(killed) < n and proc.poll() is None and time.monotonic() - t0 < timeout:
+        new = [p for p in _workers(proc.pid) if p not in {k for k, _ in killed}]
+        if new:
+            stored_now = len(list((store / "cases").glob("*.json"))) \
+                if (store / "cases").is_dir() else 0
+            os.kill(new[0], signal.SIGKILL)
+            killed.append((new[0], stored_now))
+        time.sleep(0.002)
+
+
+def _communicate(proc: subprocess.Popen, timeout: float = 120.0):
+    try:
+        return proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        out, err = proc.communicate()
+        pytest.fail(f"the sweep hung: {err[-3000:]}")
+
+
+needs_proc = pytest.mark.skipif(not os.path.exists(f"/proc/{os.getpid()}/task"),
+                                reason="finds the workers in /proc")
+
+
+@needs_proc
+def test_a_worker_killed_before_the_first_case_restarts_the_pool(tmp_path):
+    """``saps sweep --jobs 2`` whose worker is killed (``kill -9``, as the
+    out-of-memory killer does) before any case has finished: the death is
+    reported with its signal, the pool restarts, every case is stored and
+    the exit status is 0 -- not the missing-``__main__``-guard error."""
+    store = tmp_path / "sweep"
+    cases = expand_cases(["coupling"], [200, 230, 260], ["Q2"], duration=SHORT)
+    proc = subprocess.Popen([sys.executable, "-m", "saps.cli", "sweep", "--model", "coupling",
+                             "--speeds", "200:260:30", "--controllers", "Q2", "--duration",
+                             str(SHORT), "--out", str(store), "--jobs", "2", "--no-progress"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    killed = []
+    _kill_workers(proc, store, 1, killed)
+    out, err = _communicate(proc)
+    assert killed and killed[0][1] == 0, f"the kill came after a case was stored: {killed}"
+    assert proc.returncode == 0, err
+    assert "__main__" not in out + err
+    pid = killed[0][0]
+    assert f"worker process {pid} was killed by signal 9 (SIGKILL" in out, out
+    assert "the pool was restarted" in out
+    assert "3 run now (3 ok, 0 failed)" in out, out
+    rep = ResultStore(store).report()
+    assert rep["counts"]["done"] == 3 and rep["complete"]
+    ids = {case_id(c, DIGEST) for c in cases}
+    assert {p.stem for p in (store / "cases").glob("*.json")} == ids
+    pids = {json.loads((store / "cases" / f"{cid}.json").read_text())["pid"] for cid in ids}
+    assert pid not in pids
+
+
+DYING_SCRIPT = """
+import faulthandler, json, sys
+faulthandler.dump_traceback_later(100, exit=True)
+from saps.sweep import expand_cases, run_sweep
+cases = expand_cases(["coupling"], [200, 250], ["passive"], duration=6.0)
+print(json.dumps(run_sweep(cases, sys.argv[1], jobs=2, progress=False).to_json()))
+"""
+
+
+@needs_proc
+def test_workers_that_keep_dying_leave_their_cases_failed_with_the_cause(tmp_path):
+    """Every worker killed as it starts: after two restarts the unfinished
+    cases are stored as failed, retryable, naming the signal; the next sweep
+    runs them."""
+    cases = expand_cases(["coupling"], [200, 250], ["passive"], duration=SHORT)
+    proc = subprocess.Popen([sys.executable, "-c", DYING_SCRIPT, str(tmp_path)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    killed = []
+    _kill_workers(proc, tmp_path, 100, killed)
+    out, err = _communicate(proc)
+    assert proc.returncode == 0, err
+    s = json.loads(out.strip().splitlines()[-1])
+    assert killed and all(n == 0 for _, n in killed), killed
+    assert (s["ran"], s["ok"], s["failed"], s["worker_restarts"]) == (2, 0, 2, 3), s
+    assert [d["restarted"] for d in s["worker_deaths"]] == [True, True, False]
+    kills = {pid for pid, _ in killed}
+    for d in s["worker_deaths"]:
+        assert d["workers"] and all(w["exitcode"] == -signal.SIGKILL and w["pid"] in kills
+                                    for w in d["workers"]), d
+    last = s["worker_deaths"][-1]["workers"][0]["pid"]
+    store = ResultStore(tmp_path)
+    for c in cases:
+        state, rec = store.state(case_id(c, DIGEST))
+        assert state == "failed" and rec["error"]["retryable"]
+        assert "3 times" in rec["error"]["message"]
+        assert f"{last}" in rec["error"]["message"]
+        assert "killed by signal 9 (SIGKILL" in rec["error"]["message"]
+    again = run_sweep(cases, tmp_path, jobs=2, progress=False)
+    assert (again.ran, again.ok, again.worker_restarts) == (2, 2, 0)
+
+
+NO_GUARD_SCRIPT = """
+import sys
+from saps.sweep import expand_cases, run_sweep
+run_sweep(expand_cases(["coupling"], [200, 250], ["passive"], duration=6.0), sys.argv[1],
+          jobs=2, progress=False)
+"""
+
+
+def test_a_script_without_main_guard_gets_the_hint(tmp_path):
+    """A script whose top level calls run_sweep with jobs > 1 unguarded: its
+    spawned workers import it, stop there, and the sweep names the guard."""
+    script = tmp_path / "sweep_script.py"
+    script.write_text(NO_GUARD_SCRIPT)
+    r = subprocess.run([sys.executable, str(script), str(tmp_path / "store")],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 1
+    last = r.stderr.strip().splitlines()[-1]
+    assert last.startswith("saps.errors.SapsError: the sweep's worker processes could not "
+                           "start"), r.stderr
+    assert 'guard its top level with `if __name__ == "__main__":`' in last
+    assert f"importing {script}, reached run_sweep" in r.stderr
+    assert "another sweep is writing" not in r.stderr
+
+
 # ------------------------------------------------------------------ worker memory
 MALLINFO_SCRIPT = """
 import ctypes, sys
