@@ -37,7 +37,8 @@ EXIT_PIPE = 141          # 128 + SIGPIPE, what a shell reports for a program kil
 
 #: library parameter -> the option dests that may set it (in this order)
 _ALIASES = {"dt": ("rate",), "speed": ("speed_kmh",), "design_speed": ("design_speed_kmh",),
-            "store": ("dir", "out"), "seed": ("seed", "seeds"), "settle": ()}
+            "store": ("dir", "out"), "seed": ("seed", "seeds"), "settle": (),
+            "controller_rate": ("rate",)}
 
 
 # ----------------------------------------------------------------- parsing helpers
@@ -301,14 +302,9 @@ def cmd_tune(args):
     p = _vehicle(args)
     seeds = tuple(_parse_seeds(args.seeds, key="seeds"))
     validate.duration("duration", args.duration)
-    if args.name is not None:
-        import re
-        from .control import PAPER_PRESETS
-        if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}", args.name) or \
-                args.name in ("passive", *PAPER_PRESETS):
-            raise SapsInputError("bad preset name", key="name", value=args.name,
-                                 allowed="letters, digits, _ . + - (up to 64), not passive or "
-                                         "a paper preset (" + ", ".join(PAPER_PRESETS) + ")")
+    if args.name is not None:                 # never a built-in's name (it would shadow it)
+        from .controllers import check_preset_name
+        check_preset_name(args.name, args.controller, key="name")
     speed = validate.speed_kmh("speed", args.speed) / 3.6
     if args.controller == "lqg":
         tuner = Tuner(p, TuneSettings(preset=args.preset, model=args.model, seeds=seeds,

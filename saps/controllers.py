@@ -22,7 +22,8 @@ Kinds
 
 Presets of every kind live in ``models/controllers.toml``
 (:func:`saps.control.controller_presets`; entries without ``kind`` are LQG
-weights).
+weights), never under a name this module gives to something else
+(:func:`check_preset_name`: a built-in is never shadowed).
 
 Every design object has ``name``, ``kind``, ``model`` (its reduced design
 model), ``summary()``, and is turned into a step object by
@@ -34,6 +35,7 @@ model before it is returned (:func:`saps.linear_controller.check_closed_loop`).
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 
 from .control import (PAPER_PRESETS, NoiseModel, controller_presets, design_lqg,
@@ -65,12 +67,65 @@ def _builtin() -> dict:
             "hinf": ControllerSpec("hinf", "hinf", dict(HINF_DEFAULT))}
 
 
+def reserved_names() -> tuple:
+    """Names that are never a stored preset: the passive vehicle, ``custom``
+    (what a case calls ``--weights``), the paper's presets and the built-in
+    controllers of the other kinds."""
+    return ("passive", "custom", *PAPER_PRESETS, *_builtin())
+
+
+PRESET_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}")
+PRESET_NAME_RULE = "letters, digits, _ . + - (up to 64)"
+
+
+def check_preset_name(name: str, kind: str = "lqg", *, key: str = "name",
+                      source: str | None = None) -> str:
+    """``name`` if a preset of ``kind`` may be stored under it, else
+    :class:`SapsInputError` (naming ``key`` and ``source``).
+
+    Refused: a name :func:`resolve` gives to something else, which a stored
+    preset would shadow or be shadowed by: :func:`reserved_names`, and the
+    derived forms, ``NAME-scheduled-fixed`` always and ``NAME-scheduled``
+    unless the preset is itself ``scheduled`` (``Q2-scheduled``: the weights a
+    study tuned per speed, which replaces Q2's fixed weights at every speed).
+    """
+    reserved = reserved_names()
+    allowed = (f"{PRESET_NAME_RULE}; not {', '.join(reserved)}, nor ending in "
+               f"{FIXED_WEIGHTS_SUFFIX} (or in {SCHEDULED_SUFFIX}, except for a "
+               "scheduled preset)")
+    if not isinstance(name, str) or not PRESET_NAME.fullmatch(name):
+        problem = "not made of " + PRESET_NAME_RULE
+    elif name in reserved:
+        problem = "the name of a built-in controller (a preset may not replace it)"
+    elif name.endswith(FIXED_WEIGHTS_SUFFIX) or (name.endswith(SCHEDULED_SUFFIX)
+                                                 and kind != "scheduled"):
+        suffix = FIXED_WEIGHTS_SUFFIX if name.endswith(FIXED_WEIGHTS_SUFFIX) else SCHEDULED_SUFFIX
+        problem = (f"the name of a derived controller (NAME{suffix}: the gain-scheduled "
+                   "form of an LQG NAME)")
+    else:
+        return name
+    raise SapsInputError(f"bad preset name: {problem}", source=source, key=key, value=name,
+                         allowed=allowed)
+
+
+def stored_presets() -> dict:
+    """The presets of models/controllers.toml (:func:`saps.control.controller_presets`),
+    each name checked by :func:`check_preset_name`: an entry named like a
+    built-in controller is an error naming the file and the key, never a
+    silent replacement of the built-in (or of the entry by it)."""
+    from . import control
+    presets = controller_presets()
+    for name, e in presets.items():
+        check_preset_name(name, e["kind"], key=f"preset.{name}", source=str(control.TUNED_FILE))
+    return presets
+
+
 def controller_names() -> list[str]:
     """Every name :func:`resolve` knows (``NAME-scheduled`` for the LQG ones;
     ``NAME-scheduled-fixed`` is left out of the list)."""
     lqg = [*PAPER_PRESETS]
     other = []
-    for name, e in controller_presets().items():
+    for name, e in stored_presets().items():
         (lqg if e["kind"] == "lqg" else other).append(name)
     sched = [n + SCHEDULED_SUFFIX for n in lqg if n + SCHEDULED_SUFFIX not in other]
     return ["passive", *lqg, *sched, *_builtin(), *other]
@@ -89,22 +144,34 @@ def resolve(name: str, weights: str | None = None) -> ControllerSpec | None:
         return ControllerSpec("custom", "lqg", parse_weights(weights))
     if name == "passive":
         return None
+    presets = stored_presets()            # (checked: none has a built-in's name)
     if name in PAPER_PRESETS:
         return ControllerSpec(name, "lqg", dict(PAPER_PRESETS[name]))
-    presets = controller_presets()
-    if name in presets:
-        return ControllerSpec(name, presets[name]["kind"], dict(presets[name]["parameters"]))
     builtin = _builtin()
     if name in builtin:
         return builtin[name]
+    if name in presets:
+        return ControllerSpec(name, presets[name]["kind"], dict(presets[name]["parameters"]))
     for suffix in (FIXED_WEIGHTS_SUFFIX, SCHEDULED_SUFFIX):
         if name.endswith(suffix):
-            base = resolve(name[:-len(suffix)])
-            if base is not None and base.kind == "lqg":
-                return ControllerSpec(name, "scheduled", dict(base.parameters))
-    raise SapsInputError("unknown controller", key="controller", value=name,
-                         allowed=", ".join(controller_names())
-                         + " (or NAME-scheduled-fixed for an LQG NAME, or --weights NAME=VALUE,...)")
+            base = name[:-len(suffix)]
+            try:
+                spec = resolve(base)
+            except SapsInputError:
+                raise _unknown(name, f"no controller {base!r} to schedule") from None
+            if spec is None or spec.kind != "lqg":
+                raise _unknown(name, f"NAME{suffix} schedules an LQG controller NAME; {base!r} is "
+                               + ("the passive vehicle" if spec is None
+                                  else f"a {spec.kind} controller"))
+            return ControllerSpec(name, "scheduled", dict(spec.parameters))
+    raise _unknown(name)
+
+
+def _unknown(name: str, why: str = "") -> SapsInputError:
+    """The error of a controller name :func:`resolve` does not know, listing those it does."""
+    return SapsInputError("unknown controller" + (f": {why}" if why else ""), key="controller",
+                          value=name, allowed=", ".join(controller_names())
+                          + " (or NAME-scheduled-fixed for an LQG NAME, or --weights NAME=VALUE,...)")
 
 
 def design(params: VehicleParams, controller, *, design_model: str = "coupling",
@@ -146,17 +213,31 @@ def step_controller(design, params: VehicleParams, h: float, *, actuator: str = 
     ``speed`` [m/s] is the running speed at the start: a scheduled controller
     needs it (it starts from its design at that speed); the others ignore it.
     ``options`` are the further keywords of :class:`saps.damper.SAPSController`
-    (MR command law, faults, fallback): LQG only so far.
+    (MR command law, faults, fallback, off-state), and the MR damper: a
+    fixed-speed LQG only so far (refused for the others naming the option
+    the caller chose).
     """
     from .control import LQGDesign
     kw = dict(actuator=actuator, lag=lag, time_constant=time_constant)
     if isinstance(design, LQGDesign):
         from .damper import SAPSController
         return SAPSController(design, params, h, **kw, **options)
-    given = sorted(k for k, v in options.items() if v not in (None, [], (), {}))
+    # the MR damper, faults, fallback and off-state are SAPSController's (the
+    # fixed-speed LQG's); refused naming what the caller chose: the MR command
+    # law comes with the MR dampers, a fallback with the faults
+    kind = getattr(design, "kind", type(design).__name__)
+    only = "a fixed-speed LQG controller"
+    if actuator == "mr":
+        raise SapsInputError(f"the MR damper runs with {only} only, not with a {kind} one",
+                             key="dampers", value=actuator,
+                             allowed=f"semi-active, active (mr with {only})")
+    given = {k: v for k, v in options.items() if v not in (None, [], (), {})}
+    if "faults" in given:
+        given.pop("fallback", None)
     if given:
-        raise SapsInputError(f"not available for a {design.kind} controller (LQG only)",
-                             key=given[0], value=options[given[0]], allowed="an LQG controller")
+        key = sorted(given)[0]
+        raise SapsInputError(f"runs with {only} only, not with a {kind} one", key=key,
+                             value=given[key], allowed=only)
     if getattr(design, "kind", None) == "scheduled":
         if speed is None:
             raise SapsInputError("a gain-scheduled controller needs the running speed",

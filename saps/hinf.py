@@ -307,12 +307,15 @@ def _check_rolloff(corner_hz, gain, h, model_error=0.0):
     if not (np.isfinite(gain) and gain >= 1):
         raise SapsInputError("the effort roll-off gain must be >= 1 (1 = no roll-off)",
                              key="rolloff_gain", value=gain, allowed=">= 1, e.g. 100")
-    if corner_hz * np.sqrt(gain) >= nyquist:
+    top = corner_hz * np.sqrt(gain)
+    if top >= nyquist:               # the rate is what a user of a preset can change
         raise SapsInputError(
-            "the effort roll-off must reach its high-frequency gain below the controller's "
-            f"Nyquist frequency ({nyquist:g} Hz): rolloff_hz x sqrt(rolloff_gain) = "
-            f"{corner_hz * np.sqrt(gain):g} Hz", key="rolloff_hz, rolloff_gain",
-            value=(corner_hz, gain), allowed=f"rolloff_hz * sqrt(rolloff_gain) < {nyquist:g}")
+            "the controller rate is too low for the effort roll-off: it reaches its "
+            f"high-frequency gain at rolloff_hz x sqrt(rolloff_gain) = {corner_hz:g} Hz x "
+            f"sqrt({gain:g}) = {top:g} Hz, which must lie below the controller's Nyquist "
+            f"frequency ({nyquist:g} Hz)", key="controller_rate", value=float(f"{1 / h:.6g}"),
+            allowed=f"> {2 * top:g} Hz for this roll-off (or rolloff_hz x sqrt(rolloff_gain) "
+                    f"< {nyquist:g} Hz)")
 
 
 def _peaking_filter(peak_gain: float, band_hz):

@@ -30,6 +30,8 @@ from pathlib import Path
 
 from saps import __version__
 from saps.control import TUNED_FILE, controller_presets, store_preset
+from saps.controllers import check_preset_name
+from saps.errors import SapsInputError
 from saps.io import atomic_write_json, atomic_write_text
 from saps.params import load_vehicle
 from saps.schedule import SCHEDULE_SPEEDS_KMH, WeightTable, tune_at_speed
@@ -69,6 +71,10 @@ def main():
     ap.add_argument("--name", default="Q2-scheduled")
     ap.add_argument("--write", action="store_true")
     args = ap.parse_args()
+    try:                                     # never a built-in's name (it would shadow it)
+        check_preset_name(args.name, "scheduled")
+    except SapsInputError as exc:
+        ap.error(str(exc.for_option("--name")))
     p = load_vehicle()
     seeds = tuple(int(s) for s in args.seeds.split(","))
     settings = {"model": args.model, "design_model": "coupling", "seeds": list(seeds),

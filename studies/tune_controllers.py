@@ -24,6 +24,8 @@ import warnings
 
 from saps import __version__
 from saps.control import store_preset
+from saps.controllers import check_preset_name
+from saps.errors import SapsInputError
 from saps.io import atomic_write_json
 from saps.params import load_vehicle
 from saps.tune import KIND_TUNERS, TuneSettings, tune_controller_kind
@@ -41,6 +43,10 @@ def main():
     ap.add_argument("--write", action="store_true")
     ap.add_argument("--json", default=None, help="write the full result (every step) here")
     args = ap.parse_args()
+    try:                                     # never a built-in's name (it would shadow it)
+        name = check_preset_name(args.name or f"{args.kind}-tuned-{args.model}", args.kind)
+    except SapsInputError as exc:
+        ap.error(str(exc.for_option("--name")))
     p = load_vehicle(args.vehicle)
     seeds = tuple(int(s) for s in args.seeds.split(","))
     settings = TuneSettings(preset="Q1", model=args.model, seeds=seeds, duration=args.duration,
@@ -51,7 +57,6 @@ def main():
         result = tune_controller_kind(args.kind, p, settings)
     result["wall_time_s"] = time.perf_counter() - t0
     r = result["result"]
-    name = args.name or f"{args.kind}-tuned-{args.model}"
     print(f"{name}: {result['weights']}: N_MVz front {100 * (r['ratio_front'] - 1):+.0f}%, "
           f"centre {100 * (r['ratio_centre'] - 1):+.0f}%, peak {r['peak_force_n'] / 1e3:.2f} kN "
           f"({len(result['steps'])} steps, {result['wall_time_s']:.0f} s)")

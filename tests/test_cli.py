@@ -51,7 +51,7 @@ def test_console_script_bad_input_exits_2_without_traceback(tmp_path):
     (["tune", "--model", "detailed", "--design-model", "detailed"], ["--design-model", "coupling"]),
     (["tune", "--seeds", "1.5"], ["--seeds", "1.5", "non-negative integers"]),
     (["tune", "--name", 'x"y'], ["--name", "letters, digits"]),
-    (["tune", "--name", "Q2"], ["--name", "paper preset"]),
+    (["tune", "--name", "Q2"], ["--name", "built-in controller"]),
     (["design", "--controller", "Q2", "--rate", "0"], ["--rate", "200..100000 Hz"]),
     (["track", "--spectrum", "german-lo", "--length", "100", "--out", "x.csv"],
      ["german-lo", "german-low"]),
