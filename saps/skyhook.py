@@ -20,14 +20,19 @@ used: only ``sensor_bogie1_front/rear``, ``sensor_bogie2_front/rear``
    is set by three needs: (i) an accelerometer offset ``b`` gives a bounded
    velocity error ``b / w_c`` (1.6 mm/s per 0.01 m/s^2 at 1 Hz) instead of
    a drift; (ii) at the controlled modes (bogie bounce ~7 Hz, bogie pitch
-   and car-body bending 10-12 Hz) the phase error ``atan(f_c/f)`` is 8° at
-   7 Hz and 5° at 11.5 Hz, and the gain error 1 %; (iii) below ~1 Hz the
-   bogie follows the rail (long-wave track, car-body rigid modes behind the
-   secondary suspension), where a sky damper would only spend damper range
-   fighting the track.  The sensitivity is measured in docs/control.md.
+   and car-body bending 10-12 Hz) the phase lead of ``jw / (jw + w_c)``,
+   ``atan(f_c/f)``, is 8.1° at 7 Hz and 5.0° at 11.5 Hz, the gain error
+   <= 1 %; (iii) below ~1 Hz the bogie follows the rail (long-wave track,
+   car-body rigid modes behind the secondary suspension), where a sky damper
+   would only spend damper range fighting the track.  The sensitivity is
+   measured in docs/control.md.
    Discretisation at the controller period h: ``v[k] = e^{-w_c h} v[k-1]
    + (1 - e^{-w_c h}) / w_c a[k]`` (exact for ``a`` held over the step
-   ending at k).
+   ending at k).  Taking ``a[k]`` over the step that ends at k leads by a
+   further ``w h / 2``: the sampled estimate leads the velocity at ``t_k``
+   by ``atan(f_c/f) + w h / 2``, 9.4° at 7 Hz and 7.0° at 11.5 Hz at 1 kHz;
+   the demand held over the next step lags by ``w h / 2`` (its fundamental),
+   so the force the dampers are asked for leads by ``atan(f_c/f)`` again.
 3. Skyhook demands per bogie: ``F_z = -c_z z_t'``, ``M = -c_th th_t'``.
 4. Split onto the axles (front axle at +Lw): ``u_f = F_z/2 + M/(2 Lw)``,
    ``u_r = F_z/2 - M/(2 Lw)``; each wheelset force is shared equally by its

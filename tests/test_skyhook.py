@@ -74,6 +74,33 @@ def test_leaky_integrator_closed_form(p, f):
     np.testing.assert_allclose(v[tail], ref[tail], atol=abs(1 / (1j * w + wc)) * w * H)
 
 
+
+@pytest.mark.parametrize("f", [7.0, 11.5])
+def test_sampled_estimate_leads_by_the_corner_and_half_a_sample(p, f):
+    """The sampled leaky integrator's estimate leads the velocity at t_k by
+    atan(f_c/f) (the continuous a/(s + w_c)) plus w h/2 (a[k] taken over the
+    step ending at k): 9.4 deg at 7 Hz, 7.0 deg at 11.5 Hz at 1 kHz (skyhook
+    docstring); checked against the closed form b/(1 - a e^(-jwh)) of the
+    recurrence."""
+    d = design_skyhook(p, c_z=1.0, c_theta=0.0, corner_hz=1.0)
+    c = d.discrete(H)
+    w, wc = 2 * np.pi * f, 2 * np.pi * 1.0
+    t = np.arange(int(round(20 / H))) * H
+    xc, v = np.zeros(4), np.empty_like(t)
+    for k, ak in enumerate(np.cos(w * t)):
+        ys = np.zeros(7)
+        ys[3] = ys[4] = ak                                # pure bounce of bogie 1
+        xc = c.Ac @ xc + c.Bc @ np.concatenate([ys, np.zeros(4)])
+        v[k] = xc[0]
+    tail = t > 10.0
+    e = np.exp(-1j * w * t[tail])
+    lead = np.degrees(np.angle(np.sum(v[tail] * e) / np.sum(np.sin(w * t[tail]) / w * e)))
+    a = np.exp(-wc * H)
+    closed = np.degrees(np.angle(1j * w * (1 - a) / wc / (1 - a * np.exp(-1j * w * H))))
+    assert lead == pytest.approx(closed, abs=0.01)
+    assert lead == pytest.approx(np.degrees(np.arctan(1.0 / f) + w * H / 2), abs=0.01)
+    assert round(lead, 1) == {7.0: 9.4, 11.5: 7.0}[f]
+
 def test_skyhook_law_and_sensor_use(p):
     """uref = G diag(-c) v; the output does not depend on car-body sensors or u_prev."""
     d = design_skyhook(p, c_z=2e5, c_theta=5e5)
