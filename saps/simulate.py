@@ -133,6 +133,15 @@ def simulate(params: VehicleParams, settings: RunSettings, design=None,
     At sample k the sensors see the force held since k-1; the controller
     gives the reference forces, the dampers (Eq. 2-3, per damper, with their
     own elongation speeds) give the force held until k+1.
+
+    Raises
+    ------
+    SimulationError
+        The run diverged: a state NaN or infinite, or a car-body floor
+        acceleration beyond :data:`saps.validate.FLOOR_ACCELERATION_MAX`
+        (:meth:`Result.check_finite`): an unstable loop on this linear plant
+        grows for a long time before it overflows, and what it gives is never
+        a result.
     """
     from .controllers import step_controller
     from .linear_controller import estimate_view
@@ -238,7 +247,8 @@ def simulate(params: VehicleParams, settings: RunSettings, design=None,
     if controlled:
         meta["design"] = design.summary()
         meta.update(faults=sapsc.fault_spec, fault_events=sapsc.fault_events)
-    return Result(t=t_out, channels=channels, settings=settings, meta=meta)
+    return Result(t=t_out, channels=channels, settings=settings,
+                  meta=meta).check_finite(f"the {settings.model} plant")
 
 
 def simulate_passive(params: VehicleParams, settings: RunSettings) -> Result:

@@ -34,6 +34,7 @@ import warnings
 import numpy as np
 
 from saps.controllers import design
+from saps.errors import SimulationError
 from saps.io import atomic_write_json
 from saps.params import load_vehicle
 from saps.schedule import SCHEDULE_SPEEDS_KMH, ramp_transient_ratio, ramp_windows
@@ -65,22 +66,39 @@ def run(plant_params, d, kmh, seed, duration):
 
 
 def changes(p, designs, names, speeds, seeds, duration, condition=lambda p: p):
+    """N_MVz change against passive [%] (mean over the seeds) and the peak
+    force of each controller and speed; a run that diverges (``simulate``
+    raises :class:`SimulationError`) gives ``{"diverged": why}`` instead,
+    never a number."""
     plant = condition(p)
     out = {}
     for kmh in speeds:
         ref = [run(plant, None, kmh, s, duration)[0] for s in seeds]
         for name in names:
             rf, rc, peak = [], [], 0.0
-            for s, r in zip(seeds, ref):
-                nm, f = run(plant, designs[name], kmh, s, duration)
-                rf.append(nm["front"] / r["front"])
-                rc.append(nm["centre"] / r["centre"])
-                peak = max(peak, f)
+            try:
+                for s, r in zip(seeds, ref):
+                    nm, f = run(plant, designs[name], kmh, s, duration)
+                    rf.append(nm["front"] / r["front"])
+                    rc.append(nm["centre"] / r["centre"])
+                    peak = max(peak, f)
+            except SimulationError as exc:
+                out[(name, kmh)] = {"diverged": f"seed {s}: {exc}"}
+                continue
             out[(name, kmh)] = {"front": 100 * (np.mean(rf) - 1), "centre": 100 * (np.mean(rc) - 1),
                                 "peak_kn": peak / 1e3,
                                 "passive_front": float(np.mean([r["front"] for r in ref])),
                                 "passive_centre": float(np.mean([r["centre"] for r in ref]))}
     return out
+
+
+def cell(r, digits=0, pct="", peak=False):
+    """``front / centre`` of a :func:`changes` entry (with the peak force), or
+    the divergence."""
+    if "diverged" in r:
+        return "diverges"
+    s = f"{r['front']:+.{digits}f}{pct} / {r['centre']:+.{digits}f}{pct}"
+    return s + (f" ({r['peak_kn']:.1f} kN)" if peak else "")
 
 
 def schedule_study(p, seeds, duration):
@@ -96,8 +114,9 @@ def schedule_study(p, seeds, duration):
         for b, (fixed, sched) in bases.items():
             r = changes(p, {"fixed": fixed, "sched": sched}, ["fixed", "sched"], (kmh,), seeds, duration)
             out["grid"][f"{b}@{kmh}"] = {k: r[(k, kmh)] for k in ("fixed", "sched")}
-            cells.append(f"{r[('fixed', kmh)]['front']:+.1f} / {r[('sched', kmh)]['front']:+.1f}; "
-                         f"{r[('fixed', kmh)]['centre']:+.1f} / {r[('sched', kmh)]['centre']:+.1f}")
+            a, b = r[("fixed", kmh)], r[("sched", kmh)]
+            cells.append("diverges" if "diverged" in a or "diverged" in b else
+                         f"{a['front']:+.1f} / {b['front']:+.1f}; {a['centre']:+.1f} / {b['centre']:+.1f}")
         print(f"| {kmh} | " + " | ".join(cells) + " |", flush=True)
     w = resolve_controller("Q2")
     variants = {"fixed": design(p, "Q2"), "scheduled": bases["Q2"][1],
@@ -111,7 +130,7 @@ def schedule_study(p, seeds, duration):
             r = changes(p, variants, list(variants), (kmh,), seeds, duration, c)
             out["parts"][f"{label}@{kmh}"] = {k: r[(k, kmh)] for k in variants}
             print(f"| {label} | {kmh} | " + " | ".join(
-                f"{r[(k, kmh)]['front']:+.1f} / {r[(k, kmh)]['centre']:+.1f}" for k in variants) + " |",
+                cell(r[(k, kmh)], 1) for k in variants) + " |",
                 flush=True)
     return out
 
@@ -154,7 +173,7 @@ def hinf_gain(p, seeds, duration, gains=(0.003, 0.01, 0.03, 0.1)):
         out[f"{k:g}"] = {"gamma": gamma, "worst_radius": worst[0], "worst_case": worst[1],
                          "worst_lag_s": worst[2], "nominal": nom, "T_r 30 ms": slow}
         print(f"| {k:g} | {gamma:.2f} | {worst[0]:.5f} ({worst[1]}, {1e3 * worst[2]:g} ms) | "
-              f"{nom['front']:+.0f} / {nom['centre']:+.0f} | {slow['front']:+.0f} / {slow['centre']:+.0f} |")
+              f"{cell(nom)} | {cell(slow)} |")
     return out
 
 
@@ -181,12 +200,11 @@ def main():
         print("\n| controller | " + " | ".join(f"{v} km/h front / centre (peak)" for v in SPEEDS) + " |")
         print("|---|" + "---|" * len(SPEEDS))
         for n in names:
-            cells = [f"{res[(n, v)]['front']:+.0f} % / {res[(n, v)]['centre']:+.0f} % "
-                     f"({res[(n, v)]['peak_kn']:.1f} kN)" for v in SPEEDS]
+            cells = [cell(res[(n, v)], pct=" %", peak=True) for v in SPEEDS]
             print(f"| {n} | " + " | ".join(cells) + " |")
-        print("| passive N_MVz | " + " | ".join(
-            f"{res[(names[0], v)]['passive_front']:.2f} / {res[(names[0], v)]['passive_centre']:.2f}"
-            for v in SPEEDS) + " |")
+        print("| passive N_MVz | " + " | ".join(next(
+            (f"{r['passive_front']:.2f} / {r['passive_centre']:.2f}" for r in
+             (res[(n, v)] for n in names) if "diverged" not in r), "-") for v in SPEEDS) + " |")
     if "ramp" in args.parts:
         record["ramp"] = {}
         prof = SpeedProfile.ramp(150 / 3.6, 350 / 3.6, 60.0)
@@ -214,8 +232,7 @@ def main():
         for label, cond in CONDITIONS.items():
             res = changes(p, designs, names, (230,), seeds, args.duration, cond)
             record["robustness"][label] = {n: res[(n, 230)] for n in names}
-            print(f"| {label} | " + " | ".join(f"{res[(n, 230)]['front']:+.0f} / {res[(n, 230)]['centre']:+.0f}"
-                                              for n in names) + " |")
+            print(f"| {label} | " + " | ".join(cell(res[(n, 230)]) for n in names) + " |")
     if "corner" in args.parts:
         from saps.controllers import resolve
         from saps.skyhook import design_skyhook
@@ -228,8 +245,7 @@ def main():
         print("\n| skyhook-tuned-coupling, corner | " + " | ".join(f"{v} km/h" for v in SPEEDS) + " |")
         print("|---|" + "---|" * len(SPEEDS))
         for n in sky:
-            print(f"| {n} | " + " | ".join(f"{res[(n, v)]['front']:+.0f} / {res[(n, v)]['centre']:+.0f}"
-                                          for v in SPEEDS) + " |")
+            print(f"| {n} | " + " | ".join(cell(res[(n, v)]) for v in SPEEDS) + " |")
     if "schedule" in args.parts:
         record["schedule"] = schedule_study(p, seeds, args.duration)
     if "hinf-gain" in args.parts:

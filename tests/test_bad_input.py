@@ -109,6 +109,19 @@ def test_run_on_an_overflowing_track_is_exit_3(capsys, huge_track, extra):
     assert "failed" in err and "acceleration exceeds 100 m/s^2" in err
 
 
+def test_the_reduced_simulate_itself_refuses_a_diverged_run(huge_track):
+    """``saps.simulate.simulate``, which study scripts call directly, checks its
+    own result: a floor acceleration beyond 10 g is a SimulationError, not a
+    result (before, only the run path checked, and a study script printed an
+    unstable loop's N_MVz as +9e34 %)."""
+    from saps.errors import SimulationError
+    from saps.params import load_vehicle
+    from saps.simulate import RunSettings, simulate
+    s = RunSettings(model="coupling", speed=100 / 3.6, duration=6.0, track=f"csv:{huge_track}")
+    with pytest.raises(SimulationError, match="acceleration exceeds 100 m/s"):
+        simulate(load_vehicle(), s)
+
+
 def test_sweep_records_an_overflow_as_failed_and_results_does_not_count_it(capsys, tmp_path,
                                                                            huge_track):
     store = tmp_path / "s"
