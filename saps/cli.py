@@ -769,15 +769,17 @@ def cmd_identify(args):
         check_output_path(p.source, args.out)
     r = identify(p, load_targets(args.targets), [k.strip() for k in args.free.split(",")
                                                  if k.strip()])
-    if args.out and r.converged:
+    failures = r.failures           # not converged, residual > fit.tolerance, not identifiable
+    written = args.out if args.out and not failures else None
+    if written:
         import shlex
-        write_identified_vehicle(p.source, args.out, r, shlex.join(["saps", *sys.argv[1:]]))
+        write_identified_vehicle(p.source, written, r, shlex.join(["saps", *sys.argv[1:]]))
     if args.json:
-        _emit_json({**r.to_json(), "written_to": args.out if r.converged else None})
+        _emit_json({**r.to_json(), "written_to": written})
     else:
-        print(format_result(r) + (f"\nwrote {args.out}" if args.out and r.converged else ""))
-    if not r.converged:
-        raise SapsError(f"the fit did not converge ({r.status}); no vehicle file written")
+        print(format_result(r) + (f"\nwrote {written}" if written else ""))
+    if failures:
+        raise SapsError("; ".join(failures) + "; no vehicle file written")
     return 0
 
 
@@ -1024,7 +1026,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="vehicle-file values to fit, e.g. bogie.pitch_inertia "
                          "(bounds in TARGETS)")
     sp.add_argument("--out", metavar="NEW.toml",
-                    help="write the vehicle file with the fitted values")
+                    help="write the vehicle file with the fitted values, each marked "
+                         "identified or at its bound; only if the fit converged, every "
+                         "residual is within fit.tolerance and every value is identifiable "
+                         "(else exit 3 with the cause, and nothing is written)")
     sp.add_argument("--json", action="store_true")
 
     sp = add("scan", "steady-state response to a harmonic track over speed", cmd_scan)

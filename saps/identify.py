@@ -57,6 +57,13 @@ character term honours what the user said the mode is.  Within the
 Jacobian, a difference step whose assignment differs from that at ``u``
 is replaced by a step in the opposite direction.
 
+At the solution, :func:`classify_values` says of each value whether the
+targets identify it (with its uncertainty at the targets' tolerance
+``fit.tolerance``), whether its bound decides it, or whether the targets
+cannot fix it; :attr:`IdentifyResult.failures` says why a fit is not an
+identification (not converged, a residual beyond the tolerance, a value not
+identifiable).
+
 Free keys are the float values of the vehicle file's ``[section] key``
 entries (``saps.params.with_changes``).  Values that the car-body FE model
 depends on (its geometry, mass and mount heights) are refused: every
@@ -120,15 +127,6 @@ class ModeTarget(_Strict):
     bogie_motion: Literal[BOGIE_MOTIONS] | None = None
     bogie_phase: Literal["in_phase", "opposite"] | None = None
 
-    @model_validator(mode="after")
-    def _shares(self):
-        for g, lo in self.min_participation.items():
-            hi = self.max_participation.get(g)
-            if hi is not None and hi < lo:
-                raise ValueError(f"@max_participation.{g}@{hi!r}@>= min_participation.{g} = "
-                                 f"{lo:g}")
-        return self
-
     @property
     def has_character(self) -> bool:
         return bool(self.min_participation or self.max_participation or self.bogie_motion
@@ -146,14 +144,6 @@ class ResonanceTarget(_Strict):
     window_kmh: Annotated[list[SpeedKmh], Field(min_length=2, max_length=2)] | None = None
     wavelength: Annotated[float, Field(gt=0, le=1000.0, allow_inf_nan=False)] | None = None
 
-    @model_validator(mode="after")
-    def _window(self):
-        w = self.window_kmh
-        if w is not None and not (w[0] < self.speed_kmh < w[1]):
-            raise ValueError(f"@window_kmh@{w!r}@[LO, HI] with LO < speed_kmh = "
-                             f"{self.speed_kmh:g} < HI")
-        return self
-
     @property
     def window(self) -> tuple[float, float]:
         if self.window_kmh is not None:
@@ -170,6 +160,9 @@ class FitSettings(_Strict):
     match_window: Annotated[float, Field(gt=0, le=1.0, allow_inf_nan=False)] = 0.25
     character_weight: Annotated[float, Field(ge=0, allow_inf_nan=False)] = 1.0
     max_evaluations: Annotated[int, Field(ge=5, le=5000)] = 300
+    # the error a weight-1 residual may keep (1 % of a frequency or a speed), and the
+    # standard deviation of the uncertainty figures (see classify_values)
+    tolerance: Annotated[float, Field(gt=0, le=0.5, allow_inf_nan=False)] = 0.01
 
 
 class Targets(_Strict):
@@ -204,6 +197,19 @@ class Targets(_Strict):
 
     @model_validator(mode="after")
     def _checks(self):
+        # per-entry checks here, where the entry's number is known (the 0-based dotted
+        # key of the schema messages, which load_targets renders as mode[n])
+        for i, m in enumerate(self.mode):
+            for g, lo in m.min_participation.items():
+                hi = m.max_participation.get(g)
+                if hi is not None and hi < lo:
+                    raise ValueError(f"@mode.{i}.max_participation.{g}@{hi!r}@>= "
+                                     f"min_participation.{g} = {lo:g}")
+        for i, r in enumerate(self.resonance):
+            w = r.window_kmh
+            if w is not None and not (w[0] < r.speed_kmh < w[1]):
+                raise ValueError(f"@resonance.{i}.window_kmh@{w!r}@[LO, HI] with LO < "
+                                 f"speed_kmh = {r.speed_kmh:g} < HI")
         for key, (lo, hi) in self.bounds.items():
             if not lo < hi:
                 raise ValueError(f"@bounds.{key}@[{lo!r}, {hi!r}]@[LO, HI] with LO < HI")
@@ -217,8 +223,44 @@ class Targets(_Strict):
 
 def load_targets(path: str | Path) -> Targets:
     """Read and validate a targets file; :class:`SapsInputError` names the
-    file, key, value and what is allowed."""
-    return load_toml_model(Targets, Path(path), "targets file")
+    file, key, value and what is allowed.  An entry of a list of tables is
+    named as the file's reader counts it, from 1: ``mode[2].frequency (the
+    2nd [[mode]] table)``, as in the messages of the fit."""
+    try:
+        return load_toml_model(Targets, Path(path), "targets file")
+    except SapsInputError as exc:
+        if getattr(exc, "_text", None) is None:
+            raise
+        def quoted(m):
+            key, where = _entry_key(m[1])
+            return f"key '{key}'" + (f" ({where})" if where else "")
+        text = re.sub(r"key '([^']*)'", quoted, exc._text)
+        key = _entry_key(exc.key)[0] if exc.key else None
+        raise SapsInputError.preformatted(text, source=exc.source, key=key,
+                                          value=exc.value) from None
+
+
+def _entry_key(key: str) -> tuple[str, str | None]:
+    """``("mode[2].frequency", "the 2nd [[mode]] table")`` for the schema
+    key ``mode.1.frequency`` (pydantic's 0-based location); other keys as
+    they are, with None."""
+    m = re.match(r"^(mode|resonance)\.(\d+)(\..*)?$", key)
+    if not m:
+        return key, None
+    i = int(m[2])
+    return entry(m[1], i) + (m[3] or ""), table(m[1], i)
+
+
+def entry(kind: str, i: int) -> str:
+    """``mode[i + 1]``: the name of the 0-based entry ``i`` of a list of tables."""
+    return f"{kind}[{i + 1}]"
+
+
+def table(kind: str, i: int) -> str:
+    """``the 2nd [[mode]] table`` for the 0-based entry 1."""
+    n = i + 1
+    suffix = "th" if 10 < n % 100 < 14 else {1: "st", 2: "nd", 3: "rd"}.get(n % 10, "th")
+    return f"the {n}{suffix} [[{kind}]] table"
 
 
 # ---------------------------------------------------------------- free keys
@@ -250,9 +292,9 @@ class FreeValue:
     def to_u(self, v):
         return np.log(v / self.start) if self.log else (v - self.start) / (self.hi - self.lo)
 
-    def to_v(self, u):
+    def to_v(self, u, clip=True):
         v = self.start * np.exp(u) if self.log else self.start + u * (self.hi - self.lo)
-        return float(min(max(v, self.lo), self.hi))          # rounding at the bounds
+        return float(min(max(v, self.lo), self.hi) if clip else v)   # rounding at the bounds
 
     @property
     def u_bounds(self):
@@ -397,6 +439,7 @@ class Evaluation:
     modes: list                      # oscillatory modes of the model
     rows: list                       # one dict per target (see IdentifyResult.rows)
     signature: tuple                 # what must not change within a difference step
+    labels: list = field(default_factory=list)   # what each residual is ("mode[1] frequency")
 
 
 class FitProblem:
@@ -440,7 +483,7 @@ class FitProblem:
             raise SapsError(f"the fit reached values the vehicle file does not allow "
                             f"({_fmt_values(vals)}): {exc}") from None
         self.n_evaluations += 1
-        rows, res, sig = [], [], []
+        rows, res, sig, labels = [], [], [], []
         match, modes, by_speed = (), [], {}
         try:
             if self.targets.mode:
@@ -451,11 +494,12 @@ class FitProblem:
                          if m.damping_ratio < 1.0]
                 match = self._match(modes, lin)
                 sig.append(match)
-                for t, k in zip(self.targets.mode, match):
-                    row, r = self._mode_residuals(t, modes[k], lin)
+                for i, (t, k) in enumerate(zip(self.targets.mode, match)):
+                    row, r, what = self._mode_residuals(t, modes[k], lin)
                     rows.append(row)
                     res.extend(r)
-            for t in self.targets.resonance:
+                    labels.extend(f"{entry('mode', i)} {w}" for w in what)
+            for i, t in enumerate(self.targets.resonance):
                 if t.speed_kmh not in by_speed:
                     by_speed[t.speed_kmh] = self._build(params, t.speed_kmh)
                 model, lin = by_speed[t.speed_kmh]
@@ -463,6 +507,7 @@ class FitProblem:
                 sig.append(found)
                 rows.append(row)
                 res.append(r)
+                labels.append(f"{entry('resonance', i)} speed")
         except SimulationError as exc:
             raise SimulationError(f"model evaluation failed at {_fmt_values(vals)}: {exc}") \
                 from None
@@ -473,7 +518,7 @@ class FitProblem:
         if not np.all(np.isfinite(res)):
             raise SapsError(f"non-finite residuals at {_fmt_values(vals)}: {res.tolist()}")
         ev = Evaluation(values=vals, residuals=res, match=match, modes=modes, rows=rows,
-                        signature=tuple(sig))
+                        signature=tuple(sig), labels=labels)
         self.cache[key] = ev
         return ev
 
@@ -508,10 +553,11 @@ class FitProblem:
                 if C[i, k] >= MISMATCH_COST:
                     near = min(modes, key=lambda m: abs(np.log(m.frequency_hz / t.frequency)))
                     raise SapsInputError(
-                        f"no free model mode within +-{100 * self.fit.match_window:g} % of the "
-                        f"target (nearest {near.frequency_hz:.3f} Hz, {near.label}) in the "
-                        f"start model of {self.params.source}", source=self.targets.source,
-                        key=f"mode[{i + 1}].frequency", value=t.frequency,
+                        f"{table('mode', i)}: no free model mode within "
+                        f"+-{100 * self.fit.match_window:g} % of the target (nearest "
+                        f"{near.frequency_hz:.3f} Hz, {near.label}) in the start model of "
+                        f"{self.params.source}", source=self.targets.source,
+                        key=f"{entry('mode', i)}.frequency", value=t.frequency,
                         allowed="a frequency near a model mode, or a larger fit.match_window")
                 others = [C[i, j] for j in range(len(modes)) if j != k]
                 j2 = [j for j in range(len(modes)) if j != k][int(np.argmin(others))] \
@@ -519,7 +565,7 @@ class FitProblem:
                 if j2 is not None and C[i, j2] - C[i, k] < AMBIGUOUS_COST and \
                         abs(np.log(modes[j2].frequency_hz / modes[k].frequency_hz)) > 1e-3:
                     self.notes.append(
-                        f"mode target {i + 1} ({t.frequency:g} Hz): start match "
+                        f"{entry('mode', i)} ({t.frequency:g} Hz): start match "
                         f"{modes[k].frequency_hz:.3f} Hz ({modes[k].label}) is close to "
                         f"{modes[j2].frequency_hz:.3f} Hz ({modes[j2].label}); if the wrong one "
                         "was taken, give the target's character")
@@ -528,31 +574,33 @@ class FitProblem:
         return match
 
     def _check_groups(self, groups):
-        for i, t in enumerate(self.targets.mode, start=1):
+        for i, t in enumerate(self.targets.mode):
             for name in ("min_participation", "max_participation"):
                 for g in getattr(t, name):
                     if g not in groups:
-                        raise SapsInputError("unknown participation group",
-                                             source=self.targets.source,
-                                             key=f"mode[{i}].{name}", value=g,
+                        raise SapsInputError(f"{table('mode', i)}: unknown participation "
+                                             "group", source=self.targets.source,
+                                             key=f"{entry('mode', i)}.{name}", value=g,
                                              allowed=", ".join(groups))
 
     def _mode_residuals(self, t: ModeTarget, m, lin):
-        r = [t.weight * (m.frequency_hz - t.frequency) / t.frequency]
+        r, what = [t.weight * (m.frequency_hz - t.frequency) / t.frequency], ["frequency"]
         row = {"kind": "mode", "name": t.name, "target": t.frequency,
                "fitted": m.frequency_hz, "error_percent": 100 * (m.frequency_hz / t.frequency - 1),
                "label": m.label, "damping_ratio": m.damping_ratio,
                "participation": dict(m.participation)}
         if t.damping_ratio is not None:
             r.append(t.damping_weight * (m.damping_ratio - t.damping_ratio) / t.damping_ratio)
+            what.append("damping ratio")
             row["damping_target"] = t.damping_ratio
             row["damping_error_percent"] = 100 * (m.damping_ratio / t.damping_ratio - 1)
         if t.has_character:
             c, fails = character_violation(t, m, lin.groups, lin.coords)
             r.append(self.fit.character_weight * t.weight * c)
+            what.append("character")
             row["character_ok"] = not fails
             row["character"] = "; ".join(fails) if fails else "met"
-        return row, r
+        return row, r, what
 
     def _resonance_residual(self, t: ResonanceTarget, model, lin):
         v, found = resonance_speed(model, lin, t, self.params.track.slab_length)
@@ -623,6 +671,165 @@ def resonance_speed(model, lin, target: ResonanceTarget, slab_length: float):
     return float(opt.x), True
 
 
+# ---------------------------------------------------------------- the verdict
+IDENTIFIED = "identified"
+AT_LOWER = "at lower bound"
+AT_UPPER = "at upper bound"
+NOT_IDENTIFIABLE = "not identifiable"
+AT_BOUND = FD_STEP          # this close to a bound in u (0.1 % of the value): at the bound
+SPAN_SIGMAS = 4.0           # identified: the +-2 sigma interval is narrower than the bounds
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """What the targets say about one fitted value (see :func:`classify_values`).
+
+    Attributes
+    ----------
+    status : str
+        :data:`IDENTIFIED`, :data:`AT_LOWER`, :data:`AT_UPPER` or
+        :data:`NOT_IDENTIFIABLE`.
+    sigma_u : float
+        Standard deviation in the scaled variable ``u`` at the targets'
+        tolerance (``inf``: the targets do not fix it at all); for a value at
+        a bound, the one it would have if it were free.
+    uncertainty_percent : float or None
+        ``sigma_u`` in % of the value; None at a bound (the bound, not the
+        targets, fixes the value there) or when infinite.
+    unconstrained : float or None
+        At a bound: the value the targets ask for without the bound, from a
+        Gauss-Newton step of the linearised residuals (an estimate; None if
+        that overflows).
+    """
+
+    status: str
+    sigma_u: float
+    uncertainty_percent: float | None
+    unconstrained: float | None = None
+
+    @property
+    def at_bound(self) -> bool:
+        return self.status in (AT_LOWER, AT_UPPER)
+
+
+def _sigma_u(J: np.ndarray, tolerance: float) -> np.ndarray:
+    """``tolerance * sqrt(diag((J^T J)^-1))`` from the SVD of ``J``: ``inf``
+    for a value along a null direction of ``J`` (a singular value below
+    numpy's rank tolerance, ``s_max max(m, n) eps``)."""
+    if J.shape[1] == 0:
+        return np.zeros(0)
+    _, s, vt = np.linalg.svd(J, full_matrices=False)
+    s = np.where(s > s.max(initial=0.0) * max(J.shape) * np.finfo(float).eps, s, 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        var = np.where(vt.T ** 2 > 0, vt.T ** 2 / s ** 2, 0.0).sum(axis=1)
+    return tolerance * np.sqrt(var)
+
+
+def classify_values(J, r, u, free: list[FreeValue], tolerance: float) -> dict[str, Verdict]:
+    r"""Identified, at a bound, or not identifiable: what the targets fix.
+
+    At the solution ``u`` (scaled variables, see :class:`FreeValue`) with
+    residuals ``r`` and Jacobian ``J = dr/du``, the gradient of the cost
+    ``1/2 |r|^2`` is ``g = J^T r``.
+
+    *At a bound* (an active constraint): value ``j`` lies within
+    :data:`AT_BOUND` (``1e-3`` in ``u``, 0.1 % of the value) of a bound and
+    the cost falls beyond it,
+
+    .. math::
+
+        u_j - u_{\mathrm{lo},j} \le 10^{-3},\ g_j > 0
+        \quad\text{or}\quad
+        u_{\mathrm{hi},j} - u_j \le 10^{-3},\ g_j < 0 .
+
+    The bound, not the data, then decides the value; it has no uncertainty
+    of its own, and the others' is that with it held: with ``F`` the
+    values not at a bound,
+
+    .. math::
+
+        \sigma_j = \tau \sqrt{\left[(J_F^T J_F)^{-1}\right]_{jj}},
+        \qquad j \in F,
+
+    the linearised standard deviation if every residual had an
+    independent error of the targets' tolerance ``tau`` (``fit.tolerance``:
+    0.01, a 1 % error of each weight-1 frequency): the change of the value
+    that the targets can tell apart from the fitted one.
+
+    *Not identifiable*: the targets fix the value no better than the bounds
+    already do. A value is identified when its ``+-2 sigma`` interval (95 %
+    for normal errors) is narrower than the bounds' span,
+
+    .. math::
+
+        4\,\sigma_j \le u_{\mathrm{hi},j} - u_{\mathrm{lo},j},
+
+    otherwise it is not identifiable: its fitted value is set by the start
+    value, the bounds or the numerical noise, and a one-value fit reduces
+    this to a relative sensitivity ``|dr/du_j| < 4 tau / (u_hi - u_lo)``.
+    A value at a bound is tested with the ``sigma`` of all values (``J``
+    in place of ``J_F``): the bound is active because the targets pull
+    there, or only because the fit drifted along a direction they do not see.
+
+    For a value at a bound, ``unconstrained`` is ``u_j + delta_j`` with the
+    Gauss-Newton step ``delta = -J^+ r`` of all values: where the linearised
+    targets would put it without the bound.
+
+    Parameters
+    ----------
+    J : (m, n) array
+    r : (m,) array
+    u : (n,) array
+    free : list of FreeValue
+    tolerance : float
+        ``tau``.
+
+    Returns
+    -------
+    dict
+        :class:`Verdict` per key, in the order of ``free``.
+
+    Examples
+    --------
+    One value with ``|dr/du| = 2.4e-4`` and bounds [800, 3000] (span
+    ``ln(3000/800) = 1.32``): ``sigma = 0.01 / 2.4e-4 = 42 > 1.32 / 4``.
+
+    >>> fv = FreeValue("bogie.pitch_inertia", 1550.0, 800.0, 3000.0)
+    >>> v = classify_values(np.array([[2.4e-4]]), np.array([0.0665]), [0.0], [fv], 0.01)
+    >>> v[fv.key].status, round(v[fv.key].uncertainty_percent)
+    ('not identifiable', 4167)
+    """
+    J, r, u = np.asarray(J, float), np.asarray(r, float), np.asarray(u, float)
+    g = J.T @ r
+    at = []
+    for j, fv in enumerate(free):
+        lo, hi = fv.u_bounds
+        at.append(AT_LOWER if u[j] - lo <= AT_BOUND and g[j] > 0 else
+                  AT_UPPER if hi - u[j] <= AT_BOUND and g[j] < 0 else None)
+    cols = [j for j in range(len(free)) if at[j] is None]
+    sigma = np.full(len(free), np.nan)
+    sigma[cols] = _sigma_u(J[:, cols], tolerance)
+    held = [j for j in range(len(free)) if at[j] is not None]
+    if held:
+        sigma[held] = _sigma_u(J, tolerance)[held]
+        step = -np.linalg.lstsq(J, r, rcond=None)[0]
+    out = {}
+    for j, fv in enumerate(free):
+        lo, hi = fv.u_bounds
+        identifiable = SPAN_SIGMAS * sigma[j] <= hi - lo
+        if at[j] is not None and identifiable:
+            with np.errstate(over="ignore"):
+                wanted = fv.to_v(u[j] + step[j], clip=False)
+            out[fv.key] = Verdict(at[j], float(sigma[j]), None,
+                                  wanted if np.isfinite(wanted) else None)
+            continue
+        v = fv.to_v(u[j])
+        rel = sigma[j] if fv.log else (sigma[j] * (fv.hi - fv.lo) / abs(v) if v else np.inf)
+        out[fv.key] = Verdict(IDENTIFIED if identifiable else NOT_IDENTIFIABLE, float(sigma[j]),
+                              float(100 * rel) if np.isfinite(rel) else None)
+    return out
+
+
 # ---------------------------------------------------------------- the fit
 @dataclass
 class IdentifyResult:
@@ -640,14 +847,15 @@ class IdentifyResult:
         ``character`` check.
     start_rows : list of dict
         The same at the start values.
+    residuals, residual_labels : ndarray, list of str
+        The residuals at the solution and what each is (``mode[1] frequency``).
     jacobian : ndarray
         ``dr/du`` at the solution (scaled variables).
     condition : float
         Condition number of ``jacobian``.
-    uncertainty_percent : dict
-        Standard deviation of each fitted value [% of the value] if every
-        weight-1 residual had a random error of 0.01 (a 1 % error of every
-        target frequency): ``sqrt(diag((J^T J)^-1)) * 0.01``.
+    verdicts : dict
+        :class:`Verdict` per key (:func:`classify_values`): identified (with
+        its uncertainty), at a bound, or not identifiable.
     """
 
     vehicle: str
@@ -659,14 +867,22 @@ class IdentifyResult:
     start_rows: list
     cost: float
     start_cost: float
+    residuals: np.ndarray
+    residual_labels: list
     jacobian: np.ndarray
     condition: float
-    uncertainty_percent: dict
+    verdicts: dict
     n_evaluations: int
     converged: bool
     status: str
     notes: list = field(default_factory=list)
     date: str = field(default_factory=lambda: datetime.date.today().isoformat())
+
+    @property
+    def uncertainty_percent(self) -> dict:
+        """Standard deviation of each value [% of it] at the targets'
+        tolerance; None at a bound."""
+        return {k: v.uncertainty_percent for k, v in self.verdicts.items()}
 
     @property
     def max_frequency_error(self) -> float:
@@ -684,6 +900,32 @@ class IdentifyResult:
         return all(r.get("character_ok", True) and r.get("local_maximum", True)
                    for r in self.rows)
 
+    @property
+    def within_tolerance(self) -> bool:
+        """Every residual within the targets' tolerance: ``|r_i| <= fit.tolerance``."""
+        return bool(np.all(np.abs(self.residuals) <= self.settings["tolerance"]))
+
+    @property
+    def failures(self) -> list[str]:
+        """Why the result is not an identification (empty: it is): the fit
+        did not converge, a residual is beyond the targets' tolerance, or a
+        value is not identifiable from the targets."""
+        out = [] if self.converged else [f"the fit did not converge ({self.status})"]
+        tol = self.settings["tolerance"]
+        if not self.within_tolerance:
+            i = int(np.argmax(np.abs(self.residuals)))
+            n = int(np.sum(np.abs(self.residuals) > tol))
+            out.append(f"{n} residual(s) beyond the targets' tolerance fit.tolerance = {tol:g} "
+                       f"(largest: {self.residual_labels[i]}, {self.residuals[i]:+.4g}, "
+                       "weight x relative error)")
+        for fv in self.free:
+            v = self.verdicts[fv.key]
+            if v.status == NOT_IDENTIFIABLE:
+                out.append(f"{fv.key} is not identifiable from these targets: they fix it only "
+                           f"to +-{_unc(v)} (1 sigma at the tolerance), no better than its "
+                           f"bounds [{fv.lo:.6g}, {fv.hi:.6g}]")
+        return out
+
     def to_json(self) -> dict:
         return {"vehicle": self.vehicle, "targets": self.targets, "settings": self.settings,
                 "date": self.date, "converged": self.converged, "status": self.status,
@@ -692,17 +934,28 @@ class IdentifyResult:
                 "values": {fv.key: {"start": fv.start, "fitted": self.values[fv.key],
                                     "change_percent": 100 * (self.values[fv.key] / fv.start - 1),
                                     "bounds": [fv.lo, fv.hi],
-                                    "uncertainty_percent": self.uncertainty_percent[fv.key]}
+                                    "identification": self.verdicts[fv.key].status,
+                                    "uncertainty_percent": self.uncertainty_percent[fv.key],
+                                    "unconstrained": self.verdicts[fv.key].unconstrained}
                            for fv in self.free},
                 "targets_fit": self.rows, "targets_start": self.start_rows,
+                "residuals": [{"what": w, "value": float(x)}
+                              for w, x in zip(self.residual_labels, self.residuals)],
+                "within_tolerance": self.within_tolerance,
                 "max_frequency_error_percent": _or_none(self.max_frequency_error),
                 "max_speed_error_percent": _or_none(self.max_speed_error),
                 "checks_met": self.checks_met, "notes": self.notes,
+                "failures": self.failures, "accepted": not self.failures,
                 "jacobian_condition": _or_none(self.condition), "jacobian": self.jacobian}
 
 
 def _or_none(x):
     return None if not np.isfinite(x) else float(x)
+
+
+def _unc(v: Verdict) -> str:
+    u = v.uncertainty_percent
+    return "inf" if u is None else f"{u:.2f} %" if u < 100 else f"{u:.0f} %"
 
 
 def _fmt_values(vals: dict) -> str:
@@ -712,7 +965,8 @@ def _fmt_values(vals: dict) -> str:
 def identify(params: VehicleParams, targets: Targets, free, *, carbody=None) -> IdentifyResult:
     """Fit the ``free`` vehicle values to the targets on the linearised
     detailed model (see the module docstring for the residuals and the
-    matching rule).
+    matching rule), and say for each value whether the targets identify it
+    (:func:`classify_values`).
 
     Parameters
     ----------
@@ -728,6 +982,9 @@ def identify(params: VehicleParams, targets: Targets, free, *, carbody=None) -> 
     Returns
     -------
     IdentifyResult
+        Also when the fit failed: ``IdentifyResult.failures`` says why (not
+        converged, a residual beyond ``fit.tolerance``, a value not
+        identifiable).
 
     Raises
     ------
@@ -759,16 +1016,6 @@ def identify(params: VehicleParams, targets: Targets, free, *, carbody=None) -> 
     J = prob.jacobian(sol.x)
     s = np.linalg.svd(J, compute_uv=False)
     cond = float(s[0] / s[-1]) if s[-1] > 0 else float("inf")
-    unc = {}
-    try:
-        cov = np.linalg.inv(J.T @ J) * 0.01**2
-        sd = np.sqrt(np.clip(np.diag(cov), 0, None))
-    except np.linalg.LinAlgError:
-        sd = np.full(len(fvs), np.inf)
-    for j, fv in enumerate(fvs):
-        v = prob.values(sol.x)[fv.key]
-        rel = sd[j] if fv.log else (sd[j] * (fv.hi - fv.lo) / abs(v) if v else np.inf)
-        unc[fv.key] = float(100 * rel) if np.isfinite(rel) else None
     status = {0: "maximum number of evaluations reached", 1: "gradient small (gtol)",
               2: "cost change small (ftol)", 3: "step small (xtol)",
               4: "cost change and step small"}.get(sol.status, sol.message)
@@ -776,8 +1023,10 @@ def identify(params: VehicleParams, targets: Targets, free, *, carbody=None) -> 
                           settings=targets.fit.model_dump(), free=fvs,
                           values=prob.values(sol.x), rows=e.rows, start_rows=e0.rows,
                           cost=float(np.sum(e.residuals**2)),
-                          start_cost=float(np.sum(e0.residuals**2)), jacobian=J,
-                          condition=cond, uncertainty_percent=unc,
+                          start_cost=float(np.sum(e0.residuals**2)), residuals=e.residuals,
+                          residual_labels=list(e.labels), jacobian=J, condition=cond,
+                          verdicts=classify_values(J, e.residuals, sol.x, fvs,
+                                                   targets.fit.tolerance),
                           n_evaluations=prob.n_evaluations, converged=sol.status > 0,
                           status=status, notes=list(prob.notes))
 
@@ -793,10 +1042,11 @@ def format_result(r: IdentifyResult) -> str:
            f"{'converged' if r.converged else 'NOT converged'} ({r.status})",
            f"{'target':<28} {'target':>10} {'start':>10} {'fitted':>10} {'error':>8}  "
            "character / matched mode"]
-    for i, (row, row0) in enumerate(zip(r.rows, r.start_rows), start=1):
+    n_modes = sum(row["kind"] == "mode" for row in r.rows)
+    for i, (row, row0) in enumerate(zip(r.rows, r.start_rows)):
         unit = "Hz" if row["kind"] == "mode" else "km/h"
-        name = row["name"] or (f"mode {i}" if row["kind"] == "mode"
-                               else f"resonance {row['position']}")
+        name = row["name"] or (entry("mode", i) if row["kind"] == "mode"
+                               else f"{entry('resonance', i - n_modes)} {row['position']}")
         what = row.get("character", "")
         if row["kind"] == "mode":
             what = (f"{what}: " if "character" in row else "") + row["label"]
@@ -808,20 +1058,38 @@ def format_result(r: IdentifyResult) -> str:
             out.append(f"{'  damping ratio':<28} {row['damping_target']:10.4f} "
                        f"{row0['damping_ratio']:10.4f} {row['damping_ratio']:10.4f} "
                        f"{row['damping_error_percent']:+7.2f}%")
-    out.append(f"{'value':<32} {'start':>11} {'fitted':>11} {'change':>9} {'bounds':>22} "
-               f"{'+-1 % targets':>14}")
+    out.append(f"{'value':<32} {'start':>11} {'fitted':>11} {'change':>9} {'bounds':>22}  "
+               f"what the targets say (+-1 sigma at fit.tolerance = {s['tolerance']:g})")
     for fv in r.free:
         v = r.values[fv.key]
-        u = r.uncertainty_percent[fv.key]
         out.append(f"{fv.key:<32} {fv.start:11.5g} {v:11.5g} {100 * (v / fv.start - 1):+8.2f}% "
-                   f"{f'[{fv.lo:.4g}, {fv.hi:.4g}]':>22} "
-                   f"{'-' if u is None else f'{u:.2f} %':>14}")
+                   f"{f'[{fv.lo:.4g}, {fv.hi:.4g}]':>22}  {verdict_text(r.verdicts[fv.key])}")
     out.append(f"cost {r.start_cost:.4g} -> {r.cost:.4g}; Jacobian condition number "
                f"{r.condition:.3g} (scaled values); max frequency error "
                f"{_pct(r.max_frequency_error)}, max speed error {_pct(r.max_speed_error)}, "
                f"checks {'met' if r.checks_met else 'NOT all met'}")
     out += [f"note: {n}" for n in r.notes]
+    out += [f"FAILED: {f}" for f in r.failures]
     return "\n".join(out)
+
+
+def verdict_text(v: Verdict) -> str:
+    """``identified: +-2.2 %``, ``at upper bound: the bound decides it, not
+    the targets (they ask for 1705)``, ``NOT identifiable: +-4.17e+03 %, ...``."""
+    return f"{_verdict_head(v)}: {_verdict_detail(v)}"
+
+
+def _verdict_head(v: Verdict) -> str:
+    return "NOT identifiable" if v.status == NOT_IDENTIFIABLE else v.status
+
+
+def _verdict_detail(v: Verdict) -> str:
+    if v.status == IDENTIFIED:
+        return f"+-{_unc(v)}"
+    if v.at_bound:
+        return "the bound decides it, not the targets" + (
+            f" (they ask for {v.unconstrained:.4g})" if v.unconstrained is not None else "")
+    return f"+-{_unc(v)}, no better than the bounds"
 
 
 def _pct(x) -> str:
@@ -912,7 +1180,9 @@ def write_identified_vehicle(source: str | Path, target: str | Path, result: Ide
 
     def note(key, old):
         was = old if old is not None else f"{start[key]:.6g} (default)"
-        return f"[identified {result.date} from {tname}: was {was}, {quality}]"
+        v = result.verdicts[key]
+        return (f"[{_verdict_head(v)} {result.date} from {tname}: was {was}, "
+                f"{_verdict_detail(v)}, {quality}]")
     new = rewrite_values(text, changes, note)
     s = result.settings
     n_m = sum(r["kind"] == "mode" for r in result.rows)
@@ -926,7 +1196,11 @@ def write_identified_vehicle(source: str | Path, target: str | Path, result: Ide
               f"{_pct(result.max_speed_error)}, character checks "
               f"{'met' if result.checks_met else 'NOT all met'},",
               f"#   Jacobian condition {result.condition:.3g}, "
-              f"{'converged' if result.converged else 'NOT converged'} ({result.status})."]
+              f"{'converged' if result.converged else 'NOT converged'} ({result.status}), "
+              f"residuals {'within' if result.within_tolerance else 'NOT within'} "
+              f"fit.tolerance = {s['tolerance']:g};"]
+    header += [f"#   {fv.key}: {verdict_text(result.verdicts[fv.key])}" for fv in result.free]
+    header += [f"#   NOT an identification: {f}" for f in result.failures]
     if command:
         header.append(f"#   command: {command}")
     new = "\n".join(header) + "\n#\n" + new

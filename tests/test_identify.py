@@ -12,8 +12,9 @@ import pytest
 
 from saps.cli import main
 from saps.errors import SapsInputError
-from saps.identify import (FitProblem, ResonanceTarget, Targets, character_violation,
-                           check_free, load_targets, resonance_speed, rewrite_values)
+from saps.identify import (FitProblem, FreeValue, ResonanceTarget, Targets,
+                           character_violation, check_free, classify_values, load_targets,
+                           resonance_speed, rewrite_values)
 from saps.params import REFERENCE_VEHICLE, load_vehicle, validate_model, with_changes
 
 SPEED = 230 / 3.6
@@ -279,9 +280,9 @@ GOOD_BOUNDS = {"bogie.pitch_inertia": [1000.0, 4000.0]}
 
 @pytest.mark.parametrize("free, body, fragments", [
     ("bogie.pitch_inertia", targets_text([{"frequency": -9.3}], bounds=GOOD_BOUNDS),
-     ["mode.0.frequency", "-9.3", "greater than 0"]),
+     ["mode[1].frequency", "the 1st [[mode]] table", "-9.3", "greater than 0"]),
     ("bogie.pitch_inertia", targets_text([{"frequency": 0.0}], bounds=GOOD_BOUNDS),
-     ["mode.0.frequency", "0.0", "greater than 0"]),
+     ["mode[1].frequency", "0.0", "greater than 0"]),
     ("bogie.pitch_inertia", targets_text([{"frequency": 9.3}],
                                          bounds={"bogie.pitch_inertia": [3000.0, 1000.0]}),
      ["bounds.bogie.pitch_inertia", "3000.0", "LO < HI"]),
@@ -292,13 +293,13 @@ GOOD_BOUNDS = {"bogie.pitch_inertia": [1000.0, 4000.0]}
                                          bounds={"bogie.pitch_inertia": [1000.0]}),
      ["bounds.bogie.pitch_inertia", "at least 2"]),
     ("bogie.pitch_inertia", targets_text([{"frequency": 9.3, "wieght": 2.0}], bounds=GOOD_BOUNDS),
-     ["mode.0.wieght", "not known", "damping_ratio"]),
+     ["mode[1].wieght", "not known", "damping_ratio"]),
     ("bogie.pitch_inertia", targets_text([{"frequency": 9.3}], bounds=GOOD_BOUNDS)
      + "\n[extra]\nx = 1.0\n", ["'extra'", "not known", "bounds"]),
     ("bogie.pitch_inertia", targets_text([{"frequency": 9.3}], bounds=GOOD_BOUNDS).replace(
-        "frequency = 9.3", "frequency = nan"), ["mode.0.frequency", "finite"]),
+        "frequency = 9.3", "frequency = nan"), ["mode[1].frequency", "finite"]),
     ("bogie.pitch_inertia", targets_text([{"frequency": 9.3, "weight": 0.0}], bounds=GOOD_BOUNDS),
-     ["mode.0.weight", "greater than 0"]),
+     ["mode[1].weight", "greater than 0"]),
     ("bogie.pitch_inertia", targets_text([{"frequency": 9.3,
                                            "min_participation": {"carbody_bending": 1.5}}],
                                          bounds=GOOD_BOUNDS),
@@ -308,11 +309,25 @@ GOOD_BOUNDS = {"bogie.pitch_inertia": [1000.0, 4000.0]}
     ("bogie.pitch_inertia", targets_text(resonances=[{"speed_kmh": 180.0,
                                                       "window_kmh": [190.0, 200.0]}],
                                          bounds=GOOD_BOUNDS),
-     ["window_kmh", "190.0", "LO < speed_kmh"]),
+     ["resonance[1].window_kmh", "the 1st [[resonance]] table", "190.0",
+      "LO < speed_kmh"]),
     ("bogie.pitch_inertia", targets_text(resonances=[{"speed_kmh": 500.0}], bounds=GOOD_BOUNDS),
-     ["resonance.0.speed_kmh", "500.0", "less than or equal to 400"]),
+     ["resonance[1].speed_kmh", "500.0", "less than or equal to 400"]),
     ("bogie.pitch_inertia", targets_text(bounds=GOOD_BOUNDS),
      ["at least one [[mode]] or [[resonance]]"]),
+    # an entry is named as the file's reader counts it (from 1), as in the fit's messages
+    ("bogie.pitch_inertia", targets_text([{"frequency": 9.3}, {"frequency": -1.0}],
+                                         bounds=GOOD_BOUNDS),
+     ["key 'mode[2].frequency' (the 2nd [[mode]] table)", "-1.0"]),
+    ("bogie.pitch_inertia", targets_text([{"frequency": 9.3},
+                                          {"frequency": 7.3,
+                                           "min_participation": {"bogie_pitch": 0.5},
+                                           "max_participation": {"bogie_pitch": 0.2}}],
+                                         bounds=GOOD_BOUNDS),
+     ["key 'mode[2].max_participation.bogie_pitch' (the 2nd [[mode]] table)", "0.2",
+      ">= min_participation.bogie_pitch = 0.5"]),
+    ("bogie.pitch_inertia", targets_text([{"frequency": 9.3}], fit={"tolerance": 0.0},
+                                         bounds=GOOD_BOUNDS), ["fit.tolerance", "0.0"]),
     ("bogie.pitch_inertia", targets_text([{"frequency": 9.3}], fit={"speed_kmh": 0.5},
                                          bounds=GOOD_BOUNDS), ["fit.speed_kmh", "0.5"]),
     ("bogie.pitch_inertia", targets_text([{"frequency": 9.3}], fit={"planer": True},
@@ -360,10 +375,15 @@ def test_identify_bad_targets_exit_2(tmp_path, capsys, free, body, fragments):
      ["mode[1].min_participation", "carbody_bend", "carbody_bending"]),
     ("carbody.bending_frequency", {"frequency": 9.3}, ["carbody.bending_frequency",
                                                         "changes none of the targets"]),
+    ("bogie.pitch_inertia", [{"frequency": 9.3}, {"frequency": 3.0}],
+     ["key 'mode[2].frequency'", "the 2nd [[mode]] table: no free model mode"]),
+    ("bogie.pitch_inertia", [{"frequency": 9.3}, {"frequency": 7.3,
+                                                  "max_participation": {"bogey": 0.2}}],
+     ["key 'mode[2].max_participation'", "the 2nd [[mode]] table: unknown", "bogey"]),
 ])
 def test_identify_bad_targets_for_the_model_exit_2(tmp_path, capsys, free, mode, fragments):
     f = tmp_path / "targets.toml"
-    f.write_text(targets_text([mode], fit={"planar": True},
+    f.write_text(targets_text(mode if isinstance(mode, list) else [mode], fit={"planar": True},
                               bounds={**GOOD_BOUNDS, "carbody.bending_frequency": [8.0, 14.0]}))
     code, out, err = run(capsys, "identify", "--vehicle", REFERENCE_VEHICLE, "--targets", f,
                          "--free", free)
@@ -425,3 +445,150 @@ def test_identify_not_converged_exit_3_and_no_file(tmp_path, capsys):
     assert code == 3, err
     assert "did not converge" in err and "maximum number of evaluations" in err
     assert "NOT converged" in stdout and not out.exists()
+
+
+# ---------------------------------------------------------------- what the targets identify
+def test_classify_values_closed_forms():
+    """sigma = tau / |dr/du| for one value; a value at its bound with the cost
+    falling beyond it is the bound's, and the other's sigma is that with it held
+    (J = [[1, 1], [0, 1]]: tau alone, tau sqrt(2) with both free)."""
+    tau = 0.01
+    fv = FreeValue("bogie.pitch_inertia", 1550.0, 800.0, 3000.0)      # log: span ln(3.75)
+    span = np.log(3000.0 / 800.0)
+    v = classify_values(np.array([[0.5]]), np.array([0.001]), [0.0], [fv], tau)[fv.key]
+    assert v.status == "identified" and v.uncertainty_percent == pytest.approx(100 * tau / 0.5)
+    # the audit's case: |dr/du| = 2.4e-4, tau / 2.4e-4 = 42 > span / 4 = 0.33
+    v = classify_values(np.array([[2.4e-4]]), np.array([0.0665]), [0.0], [fv], tau)[fv.key]
+    assert v.status == "not identifiable" and v.sigma_u == pytest.approx(tau / 2.4e-4)
+    # just either side of the criterion 4 sigma = span: |dr/du| = 4 tau / span
+    edge = 4 * tau / span
+    assert classify_values([[1.001 * edge]], [0.0], [0.0], [fv], tau)[fv.key].status == \
+        "identified"
+    assert classify_values([[0.999 * edge]], [0.0], [0.0], [fv], tau)[fv.key].status == \
+        "not identifiable"
+    # at the upper bound, r = a (u - u_true) with u_true beyond it: g = a r < 0
+    a, u_hi = 0.5, np.log(3000.0 / 1550.0)
+    u_true = u_hi + 0.05
+    v = classify_values([[a]], [a * (u_hi - u_true)], [u_hi], [fv], tau)[fv.key]
+    assert v.status == "at upper bound" and v.uncertainty_percent is None
+    assert v.unconstrained == pytest.approx(1550.0 * np.exp(u_true), rel=1e-12)
+    # at the bound but the targets pull back inside: not the bound's
+    v = classify_values([[a]], [a * (u_hi - (u_hi - 0.05))], [u_hi], [fv], tau)[fv.key]
+    assert v.status == "identified"
+    # the same at the lower bound: r = a (u - u_true), u_true below it or above it
+    u_lo = np.log(800.0 / 1550.0)
+    v = classify_values([[a]], [a * 0.05], [u_lo], [fv], tau)[fv.key]
+    assert v.status == "at lower bound" and v.unconstrained == pytest.approx(
+        1550.0 * np.exp(u_lo - 0.05), rel=1e-12)
+    assert classify_values([[a]], [-a * 0.05], [u_lo], [fv], tau)[fv.key].status == "identified"
+    # 0.1 % (1e-3 in u) from the bound is at it, 0.2 % is not
+    assert classify_values([[a]], [a * 0.05], [u_lo + 0.9e-3], [fv], tau)[fv.key].at_bound
+    assert not classify_values([[a]], [a * 0.05], [u_lo + 2e-3], [fv], tau)[fv.key].at_bound
+    # a value at the bound and unseen by the targets is not identifiable, not "at bound"
+    v = classify_values([[2.4e-4]], [0.0665], [u_lo], [fv], tau)[fv.key]
+    assert v.status == "not identifiable"
+    # two values, the second at its upper bound: the first's sigma with the second held
+    fv2 = FreeValue("primary.vertical_stiffness", 2.4e6, 0.0, 4.8e6)     # linear: span 1
+    J = np.array([[1.0, 1.0], [0.0, 1.0]])
+    u2_hi = fv2.u_bounds[1]
+    r = np.array([0.0, -0.02])                                         # g_2 = -0.02 < 0
+    both = classify_values(J, r, [0.0, u2_hi], [fv, fv2], tau)
+    assert both[fv2.key].status == "at upper bound"
+    assert both[fv.key].status == "identified" and both[fv.key].sigma_u == pytest.approx(tau)
+    free_both = classify_values(J, [0.0, 0.0], [0.0, 0.0], [fv, fv2], tau)
+    assert free_both[fv.key].sigma_u == pytest.approx(tau * np.sqrt(2))
+    # linear scaling: sigma in % of the value is sigma_u (hi - lo) / v
+    assert free_both[fv2.key].uncertainty_percent == pytest.approx(100 * tau * 4.8e6 / 2.4e6)
+    # a null direction: both values of a pair seen only together
+    pair = classify_values([[1.0, 1.0], [2.0, 2.0]], [0.0, 0.0], [0.0, 0.0], [fv, fv2], tau)
+    assert [p.status for p in pair.values()] == ["not identifiable"] * 2
+    assert pair[fv.key].uncertainty_percent is None
+
+
+@pytest.mark.parametrize("tolerance, causes", [
+    (None, ["beyond the targets' tolerance", "mode[1] frequency",
+            "bogie.pitch_inertia is not identifiable"]),
+    (0.2, ["bogie.pitch_inertia is not identifiable"]),
+])
+def test_identify_unidentifiable_value_exit_3_and_no_file(tmp_path, capsys, tolerance, causes):
+    """A target 7 % below the bogie bounce mode (7.28 Hz) that bogie pitch
+    inertia cannot move (bounce and pitch of a symmetric bogie are uncoupled):
+    the fit runs the value to a bound for nothing. Not an identification:
+    exit 3 with the cause, no file; with a loose tolerance the residual passes,
+    the value still does not."""
+    f = tmp_path / "targets.toml"
+    fit = {"planar": True} | ({"tolerance": tolerance} if tolerance else {})
+    f.write_text(targets_text([{"frequency": 6.8}], fit=fit, bounds=GOOD_BOUNDS))
+    out = tmp_path / "new.toml"
+    code, stdout, err = run(capsys, "identify", "--vehicle", REFERENCE_VEHICLE, "--targets", f,
+                            "--free", "bogie.pitch_inertia", "--out", out, "--json")
+    assert code == 3, err
+    for c in causes:
+        assert c in err, (c, err)
+    assert ("beyond the targets' tolerance" in err) == (tolerance is None)
+    assert "no vehicle file written" in err and not out.exists()
+    r = json.loads(stdout)
+    assert r["values"]["bogie.pitch_inertia"]["identification"] == "not identifiable"
+    assert not r["accepted"] and r["written_to"] is None
+    assert r["targets_fit"][0]["label"].startswith("bogie bounce")
+    # the targets hardly see it: sigma at the tolerance far beyond the bounds' span ln 4
+    assert r["values"]["bogie.pitch_inertia"]["uncertainty_percent"] > 100 * np.log(4.0) / 4
+
+
+def test_identify_unreachable_targets_exit_3(tmp_path, capsys, measured):
+    """Both bogie pitch modes 3 % apart in opposite directions: the pitch
+    inertia moves both the same way, so the best fit leaves ~3 % each; the value
+    is identified, the residuals are not within the 1 % tolerance."""
+    pitch = [m for m in measured if m.label.startswith("bogie pitch")]
+    assert len(pitch) == 2
+    f = tmp_path / "targets.toml"
+    f.write_text(targets_text([{"frequency": m.frequency_hz * s, "bogie_motion": "bogie_pitch"}
+                               for m, s in zip(pitch, (0.97, 1.03))],
+                              fit={"planar": True}, bounds=GOOD_BOUNDS))
+    out = tmp_path / "new.toml"
+    code, stdout, err = run(capsys, "identify", "--vehicle", REFERENCE_VEHICLE, "--targets", f,
+                            "--free", "bogie.pitch_inertia", "--out", out)
+    assert code == 3, err
+    assert "beyond the targets' tolerance fit.tolerance = 0.01" in err and "not identifiable" \
+        not in err
+    assert "identified: +-" in stdout and "FAILED:" in stdout and not out.exists()
+
+
+def test_identify_value_at_its_bound(tmp_path, capsys, truth, measured):
+    """Bogie pitch inertia (true 2000, start 1700) bounded to <= 1980: the fit
+    ends at the bound, which then decides the value. It is reported as at its
+    upper bound, with no uncertainty as if free, the targets' own value (a
+    Gauss-Newton estimate: near the true 2000), and the written file says so;
+    the primary stiffness, free, is identified (its uncertainty with the pitch
+    inertia held at the bound)."""
+    text = set_in_file(REFERENCE_VEHICLE.read_text(), "bogie.pitch_inertia", 1700.0)
+    vehicle = tmp_path / "v.toml"
+    vehicle.write_text(text)
+    bogie = [m for m in measured if m.label.startswith(("bogie pitch", "bogie bounce"))]
+    assert len(bogie) == 4
+    targets = tmp_path / "bogie_modes.toml"
+    targets.write_text(targets_text(mode_targets(bogie), fit={"planar": True},
+                                    bounds={"bogie.pitch_inertia": [1000.0, 1980.0],
+                                            "primary.vertical_stiffness": [1.2e6, 4.8e6]}))
+    out = tmp_path / "identified.toml"
+    code, stdout, err = run(capsys, "identify", "--vehicle", vehicle, "--targets", targets,
+                            "--free", "bogie.pitch_inertia,primary.vertical_stiffness",
+                            "--out", out, "--json")
+    assert code == 0, err
+    r = json.loads(stdout)
+    assert r["accepted"] and r["within_tolerance"] and r["written_to"] == str(out)
+    pitch, kz = r["values"]["bogie.pitch_inertia"], r["values"]["primary.vertical_stiffness"]
+    assert pitch["fitted"] == pytest.approx(1980.0, rel=1e-6)
+    assert pitch["identification"] == "at upper bound" and pitch["uncertainty_percent"] is None
+    assert pitch["unconstrained"] == pytest.approx(truth.bogie.pitch_inertia, rel=0.005)
+    assert kz["identification"] == "identified" and 0 < kz["uncertainty_percent"] < 10
+    assert kz["fitted"] == pytest.approx(truth.primary.vertical_stiffness, rel=0.02)
+    lines = out.read_text().splitlines()
+    marked = [ln for ln in lines if not ln.startswith("#") and "#" in ln and " [" in
+              ln.split("#", 1)[1] and " from bogie_modes.toml: was " in ln]
+    assert len(marked) == 2
+    assert marked[0].startswith("pitch_inertia = 1980.0 ") and "[at upper bound " in \
+        marked[0] and "the bound decides it" in marked[0] and "[identified" not in marked[0]
+    assert marked[1].startswith("vertical_stiffness = ") and "[identified " in marked[1] \
+        and "+-" in marked[1]
+    assert any(ln.startswith("#   bogie.pitch_inertia: at upper bound") for ln in lines)
