@@ -43,6 +43,26 @@ PAPER = {
 }
 
 
+#: how saps reads the paper's Table 1 (the caption of saps's Table 1)
+TABLE1_READING = (
+    "The paper's values in brackets are saps's reading of its table, whose text keeps only "
+    "the centre and rear rows of 14 values, without column headings: seven 1-8 Hz values, "
+    "then seven 8-16 Hz values, each in the order cz, ctheta, q, tz, ttheta, Q1, Q2. The "
+    "8-16 Hz reading agrees with the paper's text (q -71 %, ttheta -72 % at the centre); the "
+    "1-8 Hz one does not fully: the text says cz and ctheta do less than tz at every "
+    "location, this reading has cz -71 % against tz -32 % at the centre, so the 1-8 Hz "
+    "brackets are uncertain.")
+
+#: how the report's numbers are computed (the summary's first paragraph)
+METHODS = (
+    "How the numbers are computed (saps.comfort): PSDs by Welch's method (Hann window, "
+    "segments of 1/{res:g} Hz = {seg:g} s, 50 % overlap, mean removed); band RMS from the "
+    "periodogram of the whole record, summed over f1 <= f < f2 (brick-wall band, Parseval); "
+    "N_MVz (EN 12299) = 6 x the 95th percentile of the Wb-weighted RMS of consecutive 5 s "
+    "windows: {n} in a {T:g} s record, where the standard asks for 5 min (60 windows). "
+    "Figures and band-RMS values are of the first track seed ({seed}); an N_MVz change "
+    "marked 'mean of N seeds' is the change of the mean over those seeds.")
+
 #: bands of the "where does SAPS not help" table (the Wb weighting still
 #: counts up to 80 Hz: 0.53 at 31.5 Hz)
 WHY_BANDS = ((1.0, 8.0), (8.0, 16.0), (16.0, 40.0), (40.0, 80.0))
@@ -341,10 +361,10 @@ def _modes_json(params, plant):
 # ---------------------------------------------------------------- report
 #: the reasons of what is not reproduced (docs/status.md, docs/detailed_modes.md)
 WHY = {
-    "modes_detailed": "the detailed model's bogie-pitch + longitudinal mode near 8.8 Hz (8.69 Hz) "
-                      "has a car-body bending share of 0.10 only, so it is not counted as a "
-                      "bending mode; the changes that add bending to it take it out of the "
-                      "10.9 Hz mode (docs/detailed_modes.md, studies/mode_ablation.py)",
+    "modes_detailed": "the detailed model's bogie-pitch + longitudinal mode near 8.8 Hz{near} "
+                      "is not counted as a bending mode; the changes that add bending to it "
+                      "take it out of the 10.9 Hz mode (docs/detailed_modes.md, "
+                      "studies/mode_ablation.py)",
     "modes_reduced": "the 7-DOF models have a single car-body bending mode (the beam's first), "
                      "so at most one of the paper's four coupled bending modes can be matched; "
                      "the others need the converter and the shell structure of a detailed "
@@ -515,7 +535,7 @@ def _psd_figures(ctx: ReportContext, cfg: dict):
         if curves:
             from .plots import plot_psds
             ctx.rep.figure(plot_psds(curves, f"{cfg['title']} — car-body {pos}"),
-                           f"{cfg['title']}: {pos}")
+                           f"{cfg['title']}: {pos} (track seed {ctx.seeds[0]})")
 
 
 @section_builder("psd")
@@ -540,13 +560,15 @@ def _table1_section(ctx, name, cfg):
                     row.append(f"{ch:+.0f}%" + (f" ({ref[k]:+d}%)" if ref else ""))
                     if ref and pos == "centre" and band == "8-16" and c in ("q", "ttheta"):
                         ctx.comps.append(Comparison(f"Table 1 {c} centre 8-16 Hz", ref[k], ch,
-                                                    "%", 15.0, why=WHY["band_8_16"]))
+                                                    "%", 15.0, note=f"seed {ctx.seeds[0]}",
+                                                    why=WHY["band_8_16"]))
                 else:
                     row.append("–")
         rows.append(row)
     ctx.rep.table(["controller", "front 1-8", "front 8-16", "centre 1-8", "centre 8-16",
                    "rear 1-8", "rear 8-16"], rows,
-                  "Table 1: band-RMS change vs passive at 230 km/h, saps (paper)")
+                  f"Table 1: band-RMS change vs passive at 230 km/h, track seed {ctx.seeds[0]}, "
+                  f"saps (paper). {TABLE1_READING}")
 
 
 @section_builder("multi_mode")
@@ -711,7 +733,8 @@ def _modes_section(ctx: ReportContext):
         rep.image(png, f"Fig. 3: {f:.2f} Hz, {label} ({plant} model)")
     det = modes.get("detailed" if _detailed(plant) else "coupling", [])
     bend = [m for m in det if is_vertical_bending(m)]
-    why = WHY["modes_detailed" if _detailed(plant) else "modes_reduced"]
+    why = WHY["modes_detailed"].format(near=_pitch_mode_near(det, 8.8)) if _detailed(plant) \
+        else WHY["modes_reduced"]
     for k, (fp, best) in enumerate(zip(PAPER["modes_hz"], _match_modes(PAPER["modes_hz"], bend))):
         ctx.comps.append(Comparison(
             f"coupled bending mode {k + 1}", fp, best["frequency_hz"] if best else None, "Hz",
@@ -719,6 +742,19 @@ def _modes_section(ctx: ReportContext):
             f"not found: the model has {len(bend)} vertical-bending mode(s) (>= 10 % "
             "bending) in 6-14 Hz, each matched to one paper mode, closest first",
             missing="not found", why=why))
+
+
+def _pitch_mode_near(modes: list, f_hz: float) -> str:
+    """`` (F Hz: bending share B, below the 0.1 counted)`` of the mode nearest
+    ``f_hz`` whose main bogie motion is pitch (share >= 0.15), from the run's
+    modes; empty when there is none within 10 %."""
+    near = [m for m in modes if abs(m["frequency_hz"] / f_hz - 1) <= 0.1
+            and m["participation"].get("bogie_pitch", 0.0) >= 0.15]
+    if not near:
+        return ""
+    m = min(near, key=lambda m: abs(m["frequency_hz"] - f_hz))
+    return (f" ({m['frequency_hz']:.2f} Hz: car-body bending share "
+            f"{m['participation'].get('carbody_bending', 0.0):.3f}, below the 0.1 counted)")
 
 
 def _calibration_section(ctx: ReportContext):
@@ -808,6 +844,10 @@ def _summary_section(ctx: ReportContext, gaps: dict):
     verdicts = ", ".join(f"{n} {v}" for v, n in sorted(counts.items(), key=lambda kv: -kv[1]))
     rep.paragraph(f"{len(comps)} published numbers compared: {verdicts or 'none'}. "
                   f"Plant: {ctx.plant}; {ctx.meta['duration_s']:g} s per case, seeds {ctx.seeds}.")
+    from .comfort import COMFORT_WINDOW, PSD_RESOLUTION
+    T = float(ctx.meta["duration_s"])
+    rep.paragraph(METHODS.format(res=PSD_RESOLUTION, seg=1 / PSD_RESOLUTION,
+                                 n=int(T // COMFORT_WINDOW), T=T, seed=ctx.seeds[0]))
     rep.comparisons(comps)
     if ctx.claims:
         n_hold = sum(1 for c in ctx.claims if c.holds)

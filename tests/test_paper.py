@@ -59,6 +59,15 @@ def test_paper_on_the_linearised_detailed_plant(tmp_path):
     assert "(detailed-linear plant)" in html
     for f, label in pictured:
         assert f"Fig. 3: {f:.2f} Hz, {label}" in html.replace("&amp;", "&")
+    # the note on the paper's 8.8 Hz mode gives the run's own mode (the bogie-pitch
+    # mode nearest 8.8 Hz) and its bending share, not a number written in the code
+    pitch = min((m for m in modes["detailed"] if 7.9 <= m["frequency_hz"] <= 9.7
+                 and m["participation"]["bogie_pitch"] >= 0.15),
+                key=lambda m: abs(m["frequency_hz"] - 8.8))
+    assert (f"({pitch['frequency_hz']:.2f} Hz: car-body bending share "
+            f"{pitch['participation']['carbody_bending']:.3f}, below the 0.1 counted)") in html
+    # how the numbers are computed: Welch PSDs, 5 s windows of a 6 s record: 1
+    assert "Welch" in html and "5 s windows: 1 in a 6 s record" in html
 
 
 def test_small_paper_run_and_report(tmp_path):
