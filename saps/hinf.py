@@ -80,8 +80,8 @@ The uncertainty, explicitly:
   performance gain (gamma > 1) keeps the channel as a weight, and its
   robust stability rests on the checks below.
 * **car-body mass** from tare to full payload (EN 15663, the vehicle file's
-  ``[payload]``, +19.6 %), with the pitch inertia, and the first bending
-  frequency falling as ``1/sqrt(m)`` at fixed EI
+  ``[payload]``, +19.6 %), with the pitch inertia, the first bending
+  frequency falling as ``1/sqrt(m)`` at fixed EI and its damping ratio kept
   (:func:`saps.uncertainty.payload`);
 * **yaw-damper equivalents** K_ed, C_ed each ``±50 %`` per bogie.
 
@@ -92,8 +92,8 @@ transformation about the design point (:func:`parametric_lft`: real
 synthesis by default: as complex full-block uncertainty they are far more
 conservative than the real variation of passive elements, and no
 controller reaches ``||T_zw||∞ < 1`` with them even without performance
-weight (measured: ``γ_min = 4.3``; ``parametric_weight`` puts them in, scaled).
-They are verified instead: the discrete loop (controller rate, Eq. 3 lag)
+weight (measured: :func:`minimum_gamma` = 5.05; ``parametric_weight`` puts
+them in, scaled).  They are verified instead: the discrete loop (controller rate, Eq. 3 lag)
 is checked at every corner and midpoint of the box, tare/half/full x yaw
 K_ed, C_ed x {0.5, 1, 1.5} x T_r {5, 10, 20, 30} ms, and an unstable case
 refuses the design (:meth:`HinfDesign.check`).
@@ -120,6 +120,7 @@ from .linear_controller import (DiscreteController, LinearDesign, check_closed_l
                                 lag_margin)
 from .params import VehicleParams
 from .reduced import COORDS, _elements, build_reduced
+from .uncertainty import LAG_RANGE as RUN_LAG_RANGE
 
 #: built-in hinf: every parameter at its default (design_hinf)
 HINF_DEFAULT: dict = {}
@@ -132,6 +133,8 @@ MASS_COORDS = (0, 1, 6)       # Zc, thc, q: where the payload adds mass
 ROLLOFF_HZ = 16.0             # effort roll-off corner: top of the band, limit of the design model
 ROLLOFF_GAIN = 100.0          # its high-frequency gain (40 dB)
 MODEL_ERROR = 0.1             # m/s2, design-model error seen by the accelerometers above it
+#: the lag-margin search of the checks reaches the largest T_r a run accepts
+LAG_SEARCH_S = RUN_LAG_RANGE[1]
 
 
 @dataclass(frozen=True)
@@ -151,7 +154,8 @@ class ParametricLFT:
     """``X' = A X + B u + G W + B_d w_d``, ``z_d = C_d X + D_du u + D_dw W + D_dd w_d``,
     ``Ys = Cs X + Ds u + Hs W + H_d w_d``, ``Yt = Ct X + Dt u + E_d w_d``; the
     real uncertainty closes ``w_d = diag(δ) z_d``, ``δ ∈ [-1, 1]``.
-    Channels: per bogie yaw K_ed and C_ed, then Zc, thc, q mass."""
+    Channels: per bogie yaw K_ed and C_ed, then Zc, thc, q mass, then the
+    bending damping (the mass channels' δ: :func:`parametric_lft`)."""
 
     model: object
     Bd: np.ndarray
@@ -174,13 +178,25 @@ class ParametricLFT:
 
 def parametric_lft(params: VehicleParams, design_model: str = "coupling",
                    payload_range=PAYLOAD_RANGE, yaw_uncertainty: float = YAW_UNCERTAINTY):
-    """The mass and yaw-damper uncertainty as an exact LFT about the centre of the box.
+    r"""The mass and yaw-damper uncertainty as an exact LFT about the centre of the box.
 
     Second-order form ``M x'' + C x' + K x = f``: a yaw equivalent scaled by
     ``1 + s δ`` adds ``δ s k r r'`` (r its elongation row, :mod:`saps.reduced`)
     and is written ``z = sqrt(s k) r'x``, ``f_d = -sqrt(s k) r w``; the mass
     ``M = M0 + δ ΔM`` (``ΔM`` half the payload's range on Zc, thc, q, EI
-    fixed) is ``z = sqrt(ΔM) x''``, ``f_d = -sqrt(ΔM) w``.  Sensors and
+    fixed) is ``z = sqrt(ΔM) x''``, ``f_d = -sqrt(ΔM) w``.  The bending
+    damping coefficient ``c = 2 ζ ω1 m`` follows the mass as in the vehicles
+    :func:`saps.uncertainty.payload` builds (the damping ratio ζ kept,
+    ``ω1 ∝ 1/sqrt(m)``, so ``c ∝ sqrt(m)``): with the same δ,
+
+    .. math:: c(δ) = c_0 + \frac{e\,δ}{1 - D δ},\qquad
+              e = \frac{2 a b}{a + b},\; D = \frac{a - b}{a + b},
+
+    ``a = c_full - c_0``, ``b = c_0 - c_tare``: the linear fractional function
+    through the tare, centre and full values (exact there; between them within
+    6e-6 of ``c ∝ sqrt(m)`` for the default +19.6 %), written
+    ``z = sqrt(e) q' + D w``, ``f_d = -sqrt(e) w`` on q.  So δ = -1, 0, 1 of the
+    mass channels is the tare, centre and full vehicle itself.  Sensors and
     Eq. 18 outputs are linear in the state derivative (``Ys = Ss X'``,
     ``Ss = Cs A^-1``; checked), so their feedthrough from ``w`` is ``Ss B_d``.
 
@@ -211,7 +227,7 @@ def parametric_lft(params: VehicleParams, design_model: str = "coupling",
             z[idx] = g * r
             zrows.append(z)
             names.append(f"{name}.{what}")
-    mass_rows = []
+    mass_rows, damping_rows = [], []
     if hi > lo:
         pl = params.payload
         half = 0.5 * (hi - lo)
@@ -222,6 +238,22 @@ def parametric_lft(params: VehicleParams, design_model: str = "coupling",
             mass_rows.append((len(names), j, np.sqrt(dm)))
             zrows.append(None)
             names.append(f"mass.{COORDS[j]}")
+        # the bending damping coefficient 2 zeta w1 m of the vehicles the payload knob
+        # builds (zeta kept, w1 ~ 1/sqrt(m)): c(delta) = c_mid + e delta/(1 - D delta)
+        # through the tare, centre and full values
+        c_lo, c_mid, c_hi = (build_reduced(payload(params, F), design_model, semi_active=True)
+                             .C[6, 6] for F in (lo, 0.5 * (lo + hi), hi))
+        a, b = c_hi - c_mid, c_mid - c_lo
+        if a > 0 and b > 0:
+            g = np.sqrt(2 * a * b / (a + b))
+            e = np.zeros(7)
+            e[6] = -g
+            cols.append(e)
+            z = np.zeros(14)
+            z[vel[6]] = g
+            zrows.append(z)
+            damping_rows.append((len(names), (a - b) / (a + b)))
+            names.append("bending_damping.q")
     nd = len(names)
     Bd = np.zeros((14, nd))
     if nd:
@@ -233,6 +265,8 @@ def parametric_lft(params: VehicleParams, design_model: str = "coupling",
     for i, j, g in mass_rows:                   # z = sqrt(dM) x''_j: a state-derivative row
         v = vel[j]
         Cd[i], Ddu[i], Ddw[i], Ddd[i] = g * m.A[v], g * m.B[v], g * m.G[v], g * Bd[v]
+    for i, D in damping_rows:                   # the rational part of c(delta)
+        Ddd[i, i] = D
     Ainv = np.linalg.inv(m.A)
     Ss, St = m.Cs @ Ainv, m.Ct @ Ainv
     scale = lambda a: max(1.0, np.abs(a).max())
@@ -480,16 +514,21 @@ def synthesise(P: GeneralisedPlant, gamma: float = 1.0):
     return Ak, Bk, Ck, Dk
 
 
-def synthesise_near_optimal(P: GeneralisedPlant, margins=(1.05, 1.1, 1.2, 1.5, 2.0),
-                            rtol: float = 0.01):
-    """A controller near the smallest feasible gamma: a feasible gamma is
-    bracketed by decades from 1 (SB10AD is unreliable at extreme gammas),
-    then bisected in log with the suboptimal solver (to ``rtol``); returned
-    is the controller of the smallest of ``margins`` x gamma (then 1, 1.5,
-    2, 3, ... above it) that SB10AD gives and that really yields a stable
-    closed loop with ``||T_zw||∞ <= `` that gamma.  Returns
-    ``(K, gamma_min)`` (gamma_min as SB10AD's feasibility flag says) or ``None``."""
-    feasible = lambda g: synthesise(P, g) is not None
+def minimum_gamma(P: GeneralisedPlant, rtol: float = 0.01) -> float | None:
+    """The smallest gamma at which SB10AD gives a controller that meets it,
+    ``||T_zw||∞ <= gamma`` on ``P`` (the norm computed, :func:`hinf_norm`):
+    a feasible gamma is bracketed by decades from 1 (SB10AD is unreliable at
+    extreme gammas), then bisected in log to ``rtol``; ``None`` if none up to
+    1e4.  SB10AD's feasibility flag alone is no certificate: on the built-in
+    ``hinf``'s plant it accepts gamma = 0.5 with a controller whose
+    ``||T_zw||∞`` is 2.96 (and refuses 0.53-0.6; measured), so every probe is
+    checked and the result is a gamma a controller achieves: an upper bound
+    of the optimum.
+    Each probe is one SB10AD call (~0.6-3 s on the 62-state plant)."""
+    def feasible(g):
+        K = synthesise(P, g)
+        return K is not None and hinf_norm(*P.closed_loop(*K)) <= g * (1 + 1e-6)
+
     if feasible(1.0):                  # a (infeasible) < b (feasible), in decades
         a, b = None, 0.0
         for e in (-1.0, -2.0, -3.0):
@@ -510,7 +549,14 @@ def synthesise_near_optimal(P: GeneralisedPlant, margins=(1.05, 1.1, 1.2, 1.5, 2
     while b - a > np.log10(1 + rtol):
         mid = 0.5 * (a + b)
         a, b = (a, mid) if feasible(10**mid) else (mid, b)
-    gamma = 10**b
+    return float(10**b)
+
+
+def _near_optimal(P: GeneralisedPlant, margins=(1.05, 1.1, 1.2, 1.5, 2.0), rtol: float = 0.01):
+    """``(K, synthesis gamma, gamma_min)`` of :func:`synthesise_near_optimal`, or ``None``."""
+    gamma = minimum_gamma(P, rtol)
+    if gamma is None:
+        return None
     # near the optimum SB10AD's feasibility flag is erratic (it also accepts gammas
     # whose controller misses the bound): take the smallest candidate that checks out
     candidates = sorted({m * gamma for m in margins} | {g for g in (1.0, 1.5, 2, 3, 5, 10, 30, 100)
@@ -518,8 +564,20 @@ def synthesise_near_optimal(P: GeneralisedPlant, margins=(1.05, 1.1, 1.2, 1.5, 2
     for g in candidates:
         K = synthesise(P, g)
         if K is not None and hinf_norm(*P.closed_loop(*K)) <= g * (1 + 1e-6):
-            return K, gamma
+            return K, float(g), gamma
     return None
+
+
+def synthesise_near_optimal(P: GeneralisedPlant, margins=(1.05, 1.1, 1.2, 1.5, 2.0),
+                            rtol: float = 0.01):
+    """A controller near the smallest feasible gamma (:func:`minimum_gamma`,
+    to ``rtol``): the controller of the smallest of ``margins`` x gamma_min
+    (then 1, 1.5, 2, 3, ... above it) that SB10AD gives and that really
+    yields a stable closed loop with ``||T_zw||∞ <=`` that gamma.  Returns
+    ``(K, gamma_min)`` (the controller is synthesised at a gamma above
+    gamma_min) or ``None``."""
+    found = _near_optimal(P, margins, rtol)
+    return None if found is None else (found[0], found[2])
 
 
 def hinf_norm(A, B, C, D) -> float:
@@ -542,7 +600,8 @@ class HinfDesign(LinearDesign):
     full_order: int = 0
     performance_gain: float = 0.0
     gain_limit: float = 0.0
-    gamma: float = 0.0
+    synthesis_gamma: float = 0.0        # the gamma SB10AD was given
+    gamma_min: float | None = None      # minimum_gamma of the same P, where the design bisected it
     norm: float = 0.0
     settings: dict = field(default_factory=dict)
     params: VehicleParams = field(default=None, repr=False)
@@ -591,22 +650,34 @@ class HinfDesign(LinearDesign):
                 if rho > worst:
                     worst, worst_case = rho, f"{label}, T_r {1e3 * T:g} ms"
         out = {"nominal": nominal, "uncertain_max_radius": worst, "uncertain_worst": worst_case,
-               "cases": n_cases, "lag_margin_s": lag_margin(self.model, ctrl, t_max=0.1)}
+               "cases": n_cases, "lag_margin_s": lag_margin(self.model, ctrl, t_max=LAG_SEARCH_S),
+               "lag_search_limit_s": LAG_SEARCH_S}
         self.checks[h] = out
         return out
 
     def summary(self) -> dict:
+        """The design's numbers, each under what it is: ``synthesis_gamma`` the
+        gamma SB10AD was given, ``gamma_min`` the smallest one a controller
+        meets on the same generalised plant (:func:`minimum_gamma`; only where
+        the design bisected it: the designs with a given performance gain), ``closed_loop_hinf_norm`` that of the
+        reduced controller on ``P``; the lag margin of the nominal linear loop
+        (``lag_margin_s``, unstable just above it) or, when the loop is stable
+        at every T_r of the search, ``lag_margin_s_at_least`` = the search limit."""
         c = self.checks.get(self.h) or self.check()
+        lag = c["lag_margin_s"]
+        margin = ({"lag_margin_s": lag} if lag < c["lag_search_limit_s"] else
+                  {"lag_margin_s_at_least": c["lag_search_limit_s"]})
+        gmin = {} if self.gamma_min is None else {"gamma_min": self.gamma_min}
         return {"controller": self.name, "kind": self.kind, "design_model": self.model.kind,
                 "order": self.order, "full_order": self.full_order,
                 "performance_gain": self.performance_gain, "gain_limit": self.gain_limit,
-                "gamma_min": self.gamma, "closed_loop_hinf_norm": self.norm,
+                "synthesis_gamma": self.synthesis_gamma, **gmin,
+                "closed_loop_hinf_norm": self.norm,
                 "lag_robust_by_small_gain": bool(self.norm < 1), "settings": self.settings,
                 "lag_weight": self.plant.channels["lag_weight"],
                 "stability": {"nominal": {f"{1e3 * k:g} ms": v for k, v in c["nominal"].items()},
                               "uncertain_max_radius": c["uncertain_max_radius"],
-                              "uncertain_worst": c["uncertain_worst"],
-                              "lag_margin_s": c["lag_margin_s"]}}
+                              "uncertain_worst": c["uncertain_worst"], **margin}}
 
 
 def _largest_gain(build, lo=1e-6, hi=1.0, steps=14):
@@ -731,9 +802,10 @@ def design_hinf(params: VehicleParams, *, name: str = "hinf", design_model: str 
     error = None
     for k, gamma in tries:
         P, lft, _ = build(k)
+        gamma_min = None
         if gamma is None:
-            found = synthesise_near_optimal(P)
-            K, gamma = found if found is not None else (None, None)
+            found = _near_optimal(P)
+            K, gamma, gamma_min = found if found is not None else (None, None, None)
         else:
             K = synthesise(P, gamma)
         if K is None:
@@ -742,7 +814,8 @@ def design_hinf(params: VehicleParams, *, name: str = "hinf", design_model: str 
             continue
         try:
             return _reduce_and_check(K, P, lft, nominal, order, name=name, performance_gain=k,
-                                     gain_limit=limit, gamma=gamma, settings=settings,
+                                     gain_limit=limit, synthesis_gamma=gamma,
+                                     gamma_min=gamma_min, settings=settings,
                                      params=params, h=h)
         except ControllerDesignError as exc:
             error = exc

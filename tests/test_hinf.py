@@ -10,8 +10,8 @@ import pytest
 
 from saps.control import ControllerDesignError
 from saps.hinf import (U_SCALE, HinfDesign, _peaking_filter, design_hinf, lag_weight,
-                       parametric_lft)
-from saps.params import load_vehicle, with_changes
+                       hinf_norm, parametric_lft, synthesise)
+from saps.params import load_vehicle
 from saps.reduced import build_reduced
 from saps.simulate import RunSettings, evaluate, simulate
 from saps.uncertainty import payload, perturb
@@ -52,27 +52,56 @@ def test_performance_weight_emphasises_8_to_16_hz():
     assert W(0.05) == pytest.approx(1.0, abs=1e-3) and W(2000.0) == pytest.approx(1.0, abs=2e-3)
 
 
+def _cmp(v, m):
+    return max(float(np.abs(getattr(v, k) - getattr(m, k)).max() / np.abs(getattr(m, k)).max())
+               for k in ("A", "B", "Cs", "Ds"))
+
+
 def test_uncertainty_lft_reproduces_the_changed_vehicles(p):
     """delta = +-1 of the yaw channels = the vehicle with Cd, Kd x 1.5 / 0.5 (both
-    Kelvin-Voigt equivalents scale with them); delta = +-1 of the mass channels =
-    tare / full payload (with the bending damping coefficient of the centre, which
-    the LFT keeps: the vehicle file keeps the damping ratio)."""
+    Kelvin-Voigt equivalents scale with them); delta = -1, 0, +1 of the mass
+    channels = the tare, half and full payload vehicles of saps.uncertainty.payload
+    themselves, bending damping ratio kept (as the vehicle file keeps it)."""
     lft, centre = parametric_lft(p)
-    cmp = lambda v, m: max(float(np.abs(getattr(v, k) - getattr(m, k)).max()
-                                 / np.abs(getattr(m, k)).max()) for k in ("A", "B", "Cs", "Ds"))
     for dy, f in ((1, 1.5), (-1, 0.5)):
         delta = [dy if n.startswith("yaw") else 0 for n in lft.names]
         ref = perturb(centre, {"yaw_damper.damping": f, "yaw_damper.series_stiffness": f})
-        assert cmp(lft.variant(delta), build_reduced(ref, "coupling", semi_active=True)) < 1e-12
-    zeta_c, Mc = centre.carbody.bending_damping_ratio, centre.carbody.mass
-    w_c = centre.carbody.bending_frequency
-    for dm, share in ((-1, 0.0), (1, 1.0)):
-        q = payload(p, share)
-        zeta = zeta_c * w_c * Mc / (q.carbody.bending_frequency * q.carbody.mass)
-        ref = with_changes(q, **{"carbody.bending_damping_ratio": zeta})
-        delta = [dm if n.startswith("mass") else 0 for n in lft.names]
-        assert cmp(lft.variant(delta), build_reduced(ref, "coupling", semi_active=True)) < 1e-12
-    assert len(lft.names) == 7
+        assert _cmp(lft.variant(delta), build_reduced(ref, "coupling", semi_active=True)) < 1e-12
+    for dm, share in ((-1, 0.0), (0, 0.5), (1, 1.0)):
+        delta = [0 if n.startswith("yaw") else dm for n in lft.names]
+        ref = build_reduced(payload(p, share), "coupling", semi_active=True)
+        assert _cmp(lft.variant(delta), ref) < 1e-12, share
+        for both in (-1, 1):                                 # and the box's corners
+            delta = [both if n.startswith("yaw") else dm for n in lft.names]
+            q = perturb(payload(p, share), {"yaw_damper.damping": 1 + 0.5 * both,
+                                            "yaw_damper.series_stiffness": 1 + 0.5 * both})
+            assert _cmp(lft.variant(delta), build_reduced(q, "coupling", semi_active=True)) < 1e-12
+    assert len(lft.names) == 8
+
+
+def test_uncertainty_lft_bending_damping_between_the_corners(p):
+    """Inside the payload range the LFT's bending damping coefficient stays on
+    c = 2 zeta w1 m with w1 = w1(0) sqrt(m0 / m) (closed form, zeta of the
+    vehicle file) within 1e-5; its mass matrix is the payload's exactly."""
+    lft, _ = parametric_lft(p)
+    c0 = p.carbody
+    vel = np.arange(1, 14, 2)
+    for share in (0.1, 0.25, 0.4, 0.6, 0.75, 0.9):
+        delta = [0 if n.startswith("yaw") else 2 * share - 1 for n in lft.names]
+        v = lft.variant(delta)
+        ref = build_reduced(payload(p, share), "coupling", semi_active=True)
+        C = -ref.M @ v.A[np.ix_(vel, vel)]                  # the variant's damping matrix
+        m = c0.mass + share * p.payload.mass
+        c_exact = 2 * c0.bending_damping_ratio * 2 * np.pi * c0.bending_frequency \
+            * np.sqrt(c0.mass * m)
+        elements = ref.C[6, 6] - 2 * c0.bending_damping_ratio * 2 * np.pi \
+            * ref.params.carbody.bending_frequency * m       # what the other elements put on q
+        assert C[6, 6] - elements == pytest.approx(c_exact, rel=1e-5), share
+        off = C.copy()
+        off[6, 6] = ref.C[6, 6]
+        assert np.abs(off - ref.C).max() < 1e-9 * np.abs(ref.C).max()
+        K = -ref.M @ v.A[np.ix_(vel, np.arange(0, 14, 2))]
+        assert np.abs(K - ref.K).max() < 1e-9 * np.abs(ref.K).max()
 
 
 def test_design_is_stable_reduced_and_checked(p, hinf):
@@ -84,23 +113,62 @@ def test_design_is_stable_reduced_and_checked(p, hinf):
     assert hinf.checks[H]["cases"] == 27 * 4                  # 3 x 3 x 3 corners/midpoints x 4 lags
 
 
+def _continuous_loop_abscissa(m, K, T):
+    """Largest real part of the continuous loop: plant m, the first-order lag
+    1/(T s + 1) on each wheelset force, the continuous controller K (built
+    here, without W_T); states [X, u_a, xk], u = Ck xk + Dk y, y = Cs X (the
+    Ds u_a part removed)."""
+    Ak, Bk, Ck, Dk = K                                       # y = Ys - Ds u_a -> u [N]
+    nk = Ak.shape[0]
+    A = np.zeros((18 + nk, 18 + nk))
+    A[:14, :14], A[:14, 14:18] = m.A, m.B
+    A[14:18, :14] = Dk @ m.Cs / T
+    A[14:18, 14:18] = -np.eye(4) / T
+    A[14:18, 18:] = Ck / T
+    A[18:, :14] = Bk @ m.Cs
+    A[18:, 18:] = Ak
+    return np.linalg.eigvals(A).real.max()
+
+
 def test_small_gain_guarantee_with_the_real_lags(p, hinf):
     """||T_zw|| < 1 covers every lag 5-30 ms: the continuous loop of the centre
-    plant, the true first-order lag 1/(T s + 1) on each wheelset force and the
-    continuous controller is stable for each (built here without W_T)."""
-    m = hinf.lft.model
-    Ak, Bk, Ck, Dk = hinf.K                                  # y = Ys - Ds u_a -> u [N]
-    nk = Ak.shape[0]
+    plant with the true lag is stable for each."""
     for T in (0.005, 0.0075, 0.010, 0.015, 0.020, 0.030):
-        # states [X, u_a, xk]; u = Ck xk + Dk y, y = Cs X (the Ds u_a part removed)
-        A = np.zeros((18 + nk, 18 + nk))
-        A[:14, :14], A[:14, 14:18] = m.A, m.B
-        A[14:18, :14] = Dk @ m.Cs / T
-        A[14:18, 14:18] = -np.eye(4) / T
-        A[14:18, 18:] = Ck / T
-        A[18:, :14] = Bk @ m.Cs
-        A[18:, 18:] = Ak
-        assert np.linalg.eigvals(A).real.max() < 0, T
+        assert _continuous_loop_abscissa(hinf.lft.model, hinf.K, T) < 0, T
+
+
+def test_summary_names_each_gamma(hinf):
+    """The built-in design is synthesised at gamma = 1; that is its
+    synthesis_gamma, not a minimum: on the same P, SB10AD gives a controller
+    that meets gamma = 0.9 (its norm computed; the bisection of
+    saps.hinf.minimum_gamma gives 0.85, not run on every design, so the
+    summary has no gamma_min).  Its reduced controller's ||T_zw||, by a
+    frequency sweep of the lower LFT built with python-control, is the norm
+    reported and below 1."""
+    import control
+    s = hinf.summary()
+    assert s["synthesis_gamma"] == 1.0 and "gamma_min" not in s
+    P = hinf.plant
+    K = synthesise(P, 0.9)
+    assert K is not None and hinf_norm(*P.closed_loop(*K)) <= 0.9
+    Ak, Bk, Ck, Dk = hinf.K
+    T = control.ss(P.A, P.B, P.C, P.D).lft(control.ss(Ak, Bk, Ck / U_SCALE, Dk / U_SCALE),
+                                            nu=P.n_u, ny=P.n_y)
+    f = np.logspace(-2, 3, 3000)
+    H = np.asarray(T.frequency_response(2 * np.pi * f).frdata)
+    sweep = max(np.linalg.svd(H[:, :, i], compute_uv=False)[0] for i in range(len(f)))
+    assert sweep == pytest.approx(s["closed_loop_hinf_norm"], rel=1e-3) and sweep < 1
+
+
+def test_lag_margin_is_a_bound_when_no_margin_is_found(hinf):
+    """The nominal loop of the built-in design stays stable at every lag up to
+    the search limit (0.2 s, the largest T_r a run accepts): the summary gives
+    that as a lower bound, not as a margin; the continuous loop on the nominal
+    vehicle is indeed stable at 50, 100 and 200 ms."""
+    st = hinf.summary()["stability"]
+    assert "lag_margin_s" not in st and st["lag_margin_s_at_least"] == 0.2
+    for T in (0.05, 0.1, 0.2):
+        assert _continuous_loop_abscissa(hinf.model, hinf.K, T) < 0, T
 
 
 def test_an_unstable_hinf_controller_is_refused(p, hinf):

@@ -1,7 +1,8 @@
 """The high-frequency weights of the H-infinity design: the effort roll-off
 W_r and the model-error weight W_m against their closed forms, their input
 checks, and the closed-loop property they exist for (the controller's gain
-falls above the corner instead of rising)."""
+falls above the corner instead of rising); the gammas such a design (the
+tuned preset's) reports."""
 
 import warnings
 
@@ -9,8 +10,17 @@ import numpy as np
 import pytest
 
 from saps.errors import SapsInputError
-from saps.hinf import MODEL_ERROR, design_hinf, model_error_weight, rolloff_weight
+from saps.hinf import (MODEL_ERROR, design_hinf, hinf_norm, model_error_weight, rolloff_weight,
+                       synthesise)
 from saps.params import load_vehicle
+
+
+@pytest.fixture(scope="module")
+def tuned():
+    """The design of the tuned preset's parameters (hinf-tuned-coupling)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return design_hinf(load_vehicle(), performance_gain=0.01, model_error=MODEL_ERROR)
 
 
 def _freq(ss, f):
@@ -59,7 +69,7 @@ def _sigma_max(K, f):
     return float(np.linalg.svd(G, compute_uv=False)[0])
 
 
-def test_controller_gain_falls_above_the_corner():
+def test_controller_gain_falls_above_the_corner(tuned):
     """With the high-frequency weights (the tuned preset's: roll-off from
     16 Hz, model error 0.1 m/s^2 above it) the controller's largest gain from the 7
     accelerometers to the 4 forces at 25, 40 and 60 Hz is below its gain in
@@ -67,14 +77,31 @@ def test_controller_gain_falls_above_the_corner():
     (rolloff_gain = 1, model_error = 0) has a gain that grows with frequency
     (measured: 2.2 x its 11.3 Hz gain at 40 Hz) -- the force content above
     16 Hz that made the detailed plant worse than passive."""
-    p = load_vehicle()
+    d = tuned
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        d = design_hinf(p, performance_gain=0.01, model_error=MODEL_ERROR)
-        bare = design_hinf(p, performance_gain=0.01, rolloff_gain=1.0, model_error=0.0)
+        bare = design_hinf(load_vehicle(), performance_gain=0.01, rolloff_gain=1.0,
+                           model_error=0.0)
     band = _sigma_max(d.K, 11.3)
     for f in (25.0, 40.0, 60.0):
         assert _sigma_max(d.K, f) < band, f
     assert _sigma_max(bare.K, 40.0) > 1.5 * _sigma_max(bare.K, 11.3)
     # and the weighted controller's gain above the corner is far below the bare one's
     assert _sigma_max(d.K, 40.0) < 0.2 * _sigma_max(bare.K, 40.0)
+
+
+def test_a_given_gain_design_reports_its_gammas(tuned):
+    """With a given performance gain the design bisects the smallest gamma
+    (gamma_min: SB10AD's controller at it meets it, its norm computed; none
+    that meets 0.98 gamma_min) and is synthesised a little above it
+    (synthesis_gamma, 1.05 x); the reduced controller's norm is within the 5 %
+    of the order search of the full one's, which is below synthesis_gamma."""
+    s = tuned.summary()
+    g0, g = s["gamma_min"], s["synthesis_gamma"]
+    assert g == pytest.approx(1.05 * g0, rel=1e-12)
+    P = tuned.plant
+    K = synthesise(P, g0)
+    assert K is not None and hinf_norm(*P.closed_loop(*K)) <= g0 * (1 + 1e-6)
+    K = synthesise(P, 0.98 * g0)
+    assert K is None or hinf_norm(*P.closed_loop(*K)) > 0.98 * g0
+    assert g0 < s["closed_loop_hinf_norm"] <= 1.05 * g
