@@ -626,12 +626,18 @@ def cmd_study(args):
     _vehicle(args)
     r = run_study(out, cfg, vehicle=args.vehicle, jobs=args.jobs, scheduler=args.scheduler,
                   progress=not args.no_progress)
+    t_report = time.perf_counter()
     html = build_study_report(out, out / "report.html", vehicle=args.vehicle)
-    s, gaps = r["sweep"], study_gaps(out, vehicle=args.vehicle)
+    t_report = time.perf_counter() - t_report
+    s, gaps, meta = r["sweep"], study_gaps(out, vehicle=args.vehicle), r["meta"]
+    # the study's wall time (robustness.json, the report's) counts the cases and the
+    # stability checks of each invocation; this invocation also built the report
     print(f"saps study {args.name}: {r['n_cases']} cases ({s.skipped} already done, {s.ok} run, "
           f"{s.failed} failed, of which {gaps['diverged']} diverged runs in all: unstable "
           f"closed loops, reported as such); report {html} (and .pdf); wall time "
-          f"{time.perf_counter() - t0:.0f} s (all invocations: {r['meta']['wall_time_s']:.0f} s)")
+          f"{time.perf_counter() - t0:.0f} s: cases and stability checks {r['wall_time_s']:.0f} s "
+          f"(over all {len(meta['invocations'])} invocation(s) of the study: "
+          f"{meta['wall_time_s']:.0f} s), report {t_report:.0f} s")
     return 130 if s.interrupted else (EXIT_SIMULATION if gaps["failed"] or gaps["missing"]
                                       else 0)
 

@@ -27,11 +27,15 @@ statistics) and the worst (largest) value.
 
 Linear stability (issue 14: "hinf is stable for every Monte Carlo vehicle
 and every payload and lag case"): for every controller of the ``hinf``
-kind, the sampled loop of its discrete controller on the 7-DOF-Coupling
-model of each changed vehicle, with that vehicle's T_r as the actuator lag
-(:func:`saps.linear_controller.spectral_radius`, ideal actuator otherwise);
-stable when the spectral radius is < 1.  That is the check every design
-passes on its nominal design model, repeated on each study vehicle.
+kind, the sampled loop of its discrete controller with each changed
+vehicle's T_r as the actuator lag and no clipping
+(:func:`saps.linear_controller.spectral_radius`); stable when the spectral
+radius is < 1.  On two plants (:func:`linear_stability`): the
+7-DOF-Coupling model of each vehicle (the check every design passes on its
+nominal design model, repeated; it does not read every Monte Carlo value,
+and the report lists which of them it covers), and, when the study runs the
+detailed plant, that plant linearised at each case's speed, which reads
+every value the runs read.
 """
 
 from __future__ import annotations
@@ -172,34 +176,103 @@ def study_cases(s: dict) -> list:
 
 
 # ------------------------------------------------------------------ linear stability
-def linear_stability(s: dict, params, h: float | None = None) -> list[dict]:
+#: plants whose linearisation is the detailed-linear plant
+_DETAILED = ("detailed", "detailed-linear")
+
+
+def detailed_linear_loop(params, speed: float, label: str = ""):
+    """The linearised detailed plant of a vehicle at ``speed`` [m/s]
+    (:func:`saps.detailed.linear_plant.linear_plant`, the plant the
+    ``detailed-linear`` runs step) in the form
+    :func:`saps.linear_controller.closed_loop_matrix` takes a design model:
+    the 4 wheelset forces ``u`` shared by their dampers as the step object
+    shares them (``f = S_h u``), so ``B = B_f S_h``, and the 7 accelerometers
+    with their feedthrough from the held force, ``Ys = C_s x + D_s S_h u``."""
+    from .damper import SemiActiveDampers
+    from .detailed.linear_plant import linear_plant
+    from .hinf import PlantVariant
+    from .linear_controller import N_INPUTS
+    lp = linear_plant(params, speed)
+    d = SemiActiveDampers.from_params(params, step=1e-3)          # (only its sharing)
+    Sh = np.column_stack([d.share_reference(e) for e in np.eye(N_INPUTS)])
+    so = lp.rows("sensor")
+    return PlantVariant("detailed-linear", lp.A, lp.Bu @ Sh, lp.C[so], lp.Du[so] @ Sh, label)
+
+
+def keys_acting_on(params, keys, design_model: str, spread: float) -> dict:
+    """Which of the Monte Carlo ``keys`` change the reduced ``design_model``
+    with SAPS fitted (its loop matrices A, B, Cs, Ds) when scaled by
+    ``1 - spread`` or ``1 + spread``: ``{"acting": [...], "not_acting": [...]}``.
+    A key the reduced model does not read (a converter, wheelset or creep
+    value, the primary damping SAPS replaces) leaves its check unchanged."""
+    from .reduced import build_reduced
+    from .uncertainty import perturb
+    m0 = build_reduced(params, design_model, semi_active=True)
+    out = {"acting": [], "not_acting": []}
+    for k in keys:
+        moved = False
+        for f in (1 - spread, 1 + spread):
+            m = build_reduced(perturb(params, {k: f}), design_model, semi_active=True)
+            moved |= any(not np.array_equal(getattr(m, a), getattr(m0, a))
+                         for a in ("A", "B", "Cs", "Ds"))
+        out["acting" if moved else "not_acting"].append(k)
+    return out
+
+
+def linear_stability(s: dict, params, h: float | None = None) -> dict:
     """The linear closed-loop check of every ``hinf`` controller of the study on
-    every vehicle of the study (each condition, each Monte Carlo vehicle):
-    rows ``{controller, vehicle, T_r, spectral_radius, stable}``."""
+    every vehicle of the study (each condition, each Monte Carlo vehicle), with
+    that vehicle's T_r (:func:`saps.linear_controller.spectral_radius`, the
+    sampled loop with the Eq. 3 lag, no clipping), on two plants:
+
+    * its reduced design model (7-DOF-Coupling) of each vehicle: the check
+      every design passes on its nominal model, repeated; speed-independent;
+      the Monte Carlo keys it does not read do not change it
+      (:func:`keys_acting_on`, in ``keys``);
+    * when the study runs the detailed plant (``detailed-linear`` or
+      ``detailed``), its linearisation at each case's speed
+      (:func:`detailed_linear_loop`: conditions at the study speeds, Monte
+      Carlo vehicles at the Monte Carlo speeds), which reads every value
+      the runs read.
+
+    Returns ``{"rows": [{controller, model, speed_kmh, vehicle, T_r,
+    spectral_radius, stable}], "keys": {reduced model: {"acting",
+    "not_acting"}}}`` (``speed_kmh`` None for the reduced model)."""
     from .controllers import resolve
-    from .linear_controller import _plant_zoh, spectral_radius
+    from .linear_controller import spectral_radius
     from .reduced import build_reduced
     from .run import Case, design_controller
     h = float(s["dt"]) if h is None else h
-    vehicles = [(f"condition {name}", Case(controller="passive", **knobs))
+    mc = s["monte_carlo"]
+    vehicles = [(f"condition {name}", Case(controller="passive", **knobs), s["speeds"])
                 for name, knobs in s["conditions"].items()]
-    vehicles += [(f"Monte Carlo vehicle {i}", Case(controller="passive", perturb=f))
-                 for i, f in enumerate(mc_factors(s))]
-    rows = []
+    vehicles += [(f"Monte Carlo vehicle {i}", Case(controller="passive", perturb=f),
+                  s["mc_speeds"]) for i, f in enumerate(mc_factors(s))]
+    detailed = s["plant"] in _DETAILED
+    rows, keys = [], {}
     for c in s["controllers"][1:]:
         spec = resolve(c)
         if spec is None or spec.kind != "hinf":
             continue
         design = design_controller(Case(controller=c, dt=h).resolved().check(), params)
         ctrl = design.discrete(h)
-        for label, case in vehicles:
+        kind = design.model.kind
+        if kind not in keys:
+            keys[kind] = keys_acting_on(params, mc["keys"], kind, mc["spread"])
+        for label, case, speeds in vehicles:
             p = case.plant_vehicle(params)
-            model = build_reduced(p, design.model.kind, semi_active=True)
             T = p.semi_active_damper.time_constant
-            r = spectral_radius(model, ctrl, T, _plant_zoh(model, h))
-            rows.append({"controller": c, "vehicle": label, "T_r": T,
-                         "spectral_radius": r, "stable": bool(np.isfinite(r) and r < 1.0)})
-    return rows
+            model = build_reduced(p, kind, semi_active=True)
+            checks = [(kind, None, model)]
+            if detailed:               # (linear_plant caches each vehicle and speed)
+                checks += [("detailed-linear", v, detailed_linear_loop(p, v / 3.6))
+                           for v in speeds]
+            for name, v, m in checks:
+                r = spectral_radius(m, ctrl, T)
+                rows.append({"controller": c, "model": name, "speed_kmh": v, "vehicle": label,
+                             "T_r": T, "spectral_radius": r,
+                             "stable": bool(np.isfinite(r) and r < 1.0)})
+    return {"rows": rows, "keys": keys}
 
 
 # ------------------------------------------------------------------ running
@@ -223,8 +296,7 @@ def run_study(out, cfg: dict | None = None, *, vehicle=None, jobs=None, schedule
                         progress=progress, description={"study": "robustness",
                                                         "plant": s["plant"]})
     stab = linear_stability(s, params)
-    atomic_write_json(out / "stability.json", {"rows": stab, "vehicle_digest":
-                                               vehicle_digest(params)})
+    atomic_write_json(out / "stability.json", {**stab, "vehicle_digest": vehicle_digest(params)})
     meta_file = out / "robustness.json"
     old = json.loads(meta_file.read_text()) if meta_file.exists() else {}
     wall = time.perf_counter() - t0
@@ -367,16 +439,19 @@ def robustness_section(rep, run_dir, params, cfg: dict | None = None):
     res = collect(store, digest, s)
     mc, ctrls = s["monte_carlo"], s["controllers"]
     sa = params.semi_active_damper
+    spot = s["spot_checks"].get("plant", "detailed")
     rep.section(cfg.get("title", "Beyond the paper: robustness"))
     rep.paragraph(
-        f"Plant: {s['plant']} (the detailed model linearised at its static equilibrium at "
-        f"each speed, docs/linear_plant.md) for every condition and Monte Carlo vehicle; "
-        f"spot checks on the nonlinear {s['spot_checks'].get('plant', 'detailed')} plant. "
-        f"Every controller designed on the nominal vehicle ({params.source}); only the plant "
+        f"Plant: {s['plant']} ({_PLANT_TEXT.get(s['plant'], 'a registered plant')}) for "
+        "every condition and Monte Carlo vehicle"
+        + (f"; spot checks on the {spot} plant ({_PLANT_TEXT.get(spot, 'a registered plant')}) "
+           f"at {s['spot_speed']:g} km/h. " if s["spot_checks"] else " (no spot checks). ")
+        + f"Every controller designed on the nominal vehicle ({params.source}); only the plant "
         f"gets the changed vehicle. {s['duration']:g} s per case after the lead-in, track seed "
         f"{s['seed']} (the same track for every vehicle: the spread is the vehicles'). "
         f"Wall time of the study: {meta['wall_time_s']:.0f} s over "
-        f"{len(meta['invocations'])} invocation(s), {meta['n_cases']} cases.")
+        f"{len(meta['invocations'])} invocation(s) (the cases and the linear stability checks; "
+        f"the report is not counted), {meta['n_cases']} cases.")
     rep.paragraph(
         f"Conditions at {', '.join(f'{v:g}' for v in s['speeds'])} km/h: "
         + "; ".join(f"{n} ({', '.join(f'{k} {v:g}' for k, v in kn.items()) or 'vehicle file'})"
@@ -454,33 +529,67 @@ def robustness_section(rep, run_dir, params, cfg: dict | None = None):
                    f"mean and 5-95 % band ({s['plant']} plant)")
 
 
+#: what the report says a plant is
+_PLANT_TEXT = {"detailed-linear": "the detailed model linearised at its static equilibrium at "
+                                  "each speed, docs/linear_plant.md",
+               "detailed": "the nonlinear detailed Exudyn model",
+               "coupling": "the 7-DOF-Coupling model", "classic": "the 7-DOF-Classic model"}
+#: how the report names the models of the linear checks
+_MODEL_NAMES = {"coupling": "7-DOF-Coupling", "classic": "7-DOF-Classic",
+                "detailed-linear": "detailed-linear"}
+
+
 def _stability_part(rep, run_dir):
     f = Path(run_dir) / "stability.json"
     if not f.exists():
         rep.paragraph("No linear stability checks stored (stability.json missing).")
         return
-    rows = json.loads(f.read_text(encoding="utf-8"))["rows"]
+    stored = json.loads(f.read_text(encoding="utf-8"))
+    rows = stored["rows"]
     if not rows:
         rep.paragraph("No H-infinity controller in the study: no linear stability checks.")
         return
     by = {}
-    for r in rows:
-        by.setdefault(r["controller"], []).append(r)
+    for r in rows:             # (a study stored before the detailed check: the reduced model)
+        by.setdefault((r["controller"], r.get("model", "coupling")), []).append(r)
     table = []
-    for c, rs in by.items():
+    for (c, model), rs in by.items():
         worst = max(rs, key=lambda r: r["spectral_radius"])
-        n_bad = sum(not r["stable"] for r in rs)
-        table.append([c, len(rs), n_bad, f"{worst['spectral_radius']:.6f}",
-                      f"{worst['vehicle']}, T_r {1e3 * worst['T_r']:g} ms"])
-    rep.table(["controller", "vehicles checked", "unstable", "largest spectral radius", "where"],
-              table, "Linear closed-loop stability of the H-infinity controllers on the "
-                     "7-DOF-Coupling model of every study vehicle with its T_r (sampled loop, "
-                     "< 1 = stable)", left_columns=1)
+        speeds = sorted({r["speed_kmh"] for r in rs if r.get("speed_kmh") is not None})
+        at = f", {worst['speed_kmh']:g} km/h" if worst.get("speed_kmh") is not None else ""
+        table.append([c, _MODEL_NAMES.get(model, model),
+                      ", ".join(f"{v:g}" for v in speeds) or "(speed-independent)",
+                      len({r["vehicle"] for r in rs}), len(rs), sum(not r["stable"] for r in rs),
+                      f"{worst['spectral_radius']:.6f}",
+                      f"{worst['vehicle']}{at}, T_r {1e3 * worst['T_r']:g} ms"])
+    rep.table(["controller", "model", "km/h", "vehicles", "loops", "unstable",
+               "largest spectral radius", "where"], table,
+              "Linear closed-loop stability of the H-infinity controllers on every study vehicle "
+              "with its T_r (sampled loop, Eq. 3 lag, no clipping; < 1 = stable)",
+              left_columns=3)
+    for model, k in stored.get("keys", {}).items():
+        name = _MODEL_NAMES.get(model, model)
+        rep.paragraph(
+            f"The {name} check follows each vehicle's payload and T_r and {len(k['acting'])} "
+            f"of the {len(k['acting']) + len(k['not_acting'])} Monte Carlo values "
+            f"({', '.join(k['acting']) or 'none'}); the other {len(k['not_acting'])} "
+            f"({', '.join(k['not_acting']) or 'none'}) do not act on that model, so it covers "
+            "the Monte Carlo scatter of the former only."
+            + (" The detailed-linear check is on the plant the cases ran on, linearised at each "
+               "case's speed: it reads every value the runs read."
+               if any(r.get("model") == "detailed-linear" for r in rows) else ""))
     bad = [r for r in rows if not r["stable"]]
     rep.paragraph("Unstable linear loops: none." if not bad else
-                  f"Unstable linear loops: {len(bad)}: " + "; ".join(
-                      f"{r['controller']} on {r['vehicle']} (radius {r['spectral_radius']:.6f})"
-                      for r in bad[:20]) + ("; ..." if len(bad) > 20 else ""))
+                  f"Unstable linear loops: {len(bad)} (bounded in the runs, where they are, only "
+                  "by the semi-active clipping): " + "; ".join(_where(r) for r in bad[:20])
+                  + ("; ..." if len(bad) > 20 else ""))
+
+
+def _where(r) -> str:
+    model = r.get("model", "coupling")
+    at = f", {r['speed_kmh']:g} km/h" if r.get("speed_kmh") is not None else ""
+    return (f"{r['controller']} on {r['vehicle']} ({_MODEL_NAMES.get(model, model)}{at}, "
+            f"radius {r['spectral_radius']:.6f})")
 
 
 def _spot_part(rep, res, s):
@@ -493,9 +602,10 @@ def _spot_part(rep, res, s):
         rows.append([c] + [x for p in POSITIONS for x in (
             "–" if rec is None else f"{rec['metrics']['nmvz'][p]:.3f}",
             "–" if lin is None else f"{lin[p]:.3f}")])
-    rep.table(["controller", f"front, {s['spot_checks'].get('plant', 'detailed')}",
-               f"front, {s['plant']}", "centre, nonlinear", f"centre, {s['plant']}"], rows,
-              f"Spot checks: N_MVz of the nominal vehicle at {v:g} km/h on the nonlinear plant "
+    spot = s["spot_checks"].get("plant", "detailed")
+    rep.table(["controller", f"front, {spot}", f"front, {s['plant']}", f"centre, {spot}",
+               f"centre, {s['plant']}"], rows,
+              f"Spot checks: N_MVz of the nominal vehicle at {v:g} km/h on the {spot} plant "
               f"beside the {s['plant']} plant")
 
 

@@ -103,13 +103,18 @@ def main():
                                 f"{rec['metrics']['nmvz']['front']:.3f} / "
                                 f"{rec['metrics']['nmvz']['centre']:.3f}")
                   + " vs " + ("–" if lin is None else f"{lin['front']:.3f} / {lin['centre']:.3f}"))
-    stab = json.loads((run_dir / "stability.json").read_text())["rows"]
-    if stab:
-        worst = max(stab, key=lambda r: r["spectral_radius"])
-        print(f"\nLinear stability of {sorted({r['controller'] for r in stab})}: "
-              f"{len(stab)} vehicles checked, {sum(not r['stable'] for r in stab)} unstable, "
-              f"largest spectral radius {worst['spectral_radius']:.6f} ({worst['vehicle']}, "
-              f"T_r {1e3 * worst['T_r']:g} ms)")
+    stab = json.loads((run_dir / "stability.json").read_text())
+    for model in dict.fromkeys(r.get("model", "coupling") for r in stab["rows"]):
+        rows = [r for r in stab["rows"] if r.get("model", "coupling") == model]
+        worst = max(rows, key=lambda r: r["spectral_radius"])
+        at = f", {worst['speed_kmh']:g} km/h" if worst.get("speed_kmh") is not None else ""
+        print(f"\nLinear stability of {sorted({r['controller'] for r in rows})} on the {model} "
+              f"model: {len({r['vehicle'] for r in rows})} vehicles, {len(rows)} loops checked, "
+              f"{sum(not r['stable'] for r in rows)} unstable, largest spectral radius "
+              f"{worst['spectral_radius']:.6f} ({worst['vehicle']}{at}, T_r {1e3 * worst['T_r']:g} ms)")
+        keys = stab.get("keys", {}).get(model)
+        if keys:
+            print(f"  Monte Carlo values it does not read: {', '.join(keys['not_acting']) or 'none'}")
 
 
 if __name__ == "__main__":

@@ -88,6 +88,10 @@ def test_a_small_study_end_to_end(tmp_path):
     assert study_gaps(out) == {"missing": 0, "failed": 0, "diverged": 0}
     html = build_study_report(out, out / "report.html").read_text()
     assert "Monte Carlo of 3 vehicles" in html and "Unstable linear loops: none." in html
+    # what the 7-DOF check covers: the config's keys that model reads
+    keys = json.loads((out / "stability.json").read_text())["keys"]["coupling"]
+    assert sorted(keys["acting"] + keys["not_acting"]) == sorted(cfg["monte_carlo"]["keys"])
+    assert "do not act on that model" in html
 
 
 @pytest.mark.parametrize("edit, key", [
@@ -111,3 +115,108 @@ def test_study_cli_bad_config_is_exit_2(tmp_path, capsys):
     assert main(["study", "robustness", "--config", str(bad), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert "bogie.masss" in err and str(bad) in err
+
+
+def test_reduced_check_covers_the_keys_the_7dof_model_reads():
+    """Of the shipped Monte Carlo keys, the 7-DOF-Coupling model with SAPS
+    (Eqs. 5-14: car-body, bogie masses and pitch inertias, primary vertical
+    springs, secondary vertical spring with its reservoir branch, traction
+    links, yaw-damper equivalents) reads exactly these; the converter, the
+    wheelsets, the creep, the longitudinal and lateral stiffnesses and the
+    primary vertical damping (replaced by SAPS) are not in its equations."""
+    from saps.params import load_vehicle
+    from saps.robustness import keys_acting_on
+    s = settings(load_config())
+    k = keys_acting_on(load_vehicle(), s["monte_carlo"]["keys"], "coupling", 0.1)
+    assert set(k["acting"]) == {
+        "bogie.mass", "bogie.pitch_inertia", "primary.vertical_stiffness",
+        "secondary.vertical_stiffness", "secondary.reservoir_stiffness",
+        "secondary.orifice_damping", "traction_link.stiffness", "yaw_damper.damping",
+        "yaw_damper.series_stiffness"}
+    assert set(k["not_acting"]) == {
+        "converter.mount_frequency", "converter.mount_damping_ratio", "wheelset.mass",
+        "wheelset.axlebox_mass", "wheel_rail.longitudinal_creep_coefficient",
+        "primary.vertical_damping", "primary.longitudinal_stiffness",
+        "secondary.longitudinal_stiffness", "secondary.lateral_stiffness"}
+
+
+def test_detailed_linear_loop_is_the_loop_the_linear_plant_runs():
+    """The loop matrix M on :func:`detailed_linear_loop` (ideal actuator)
+    against the linear plant stepping the step object itself (the active
+    actuator: f = each damper's share of u_ref, no clipping, no lag): after
+    a rail bump, the 7 simulated accelerometer signals over 100 steps are a
+    free response of M, ``ys_k = O M^k s_0`` (s_0 fitted by least squares),
+    to 1e-7 (measured 2e-10; without the sensors' feedthrough from the force,
+    or with the force sign flipped, 2 % is left).  The built-in hinf is
+    unstable on this plant (radius 1.038, a 31 Hz mode)."""
+    from saps.detailed.linear_plant import closed_loop_outputs, linear_plant
+    from saps.linear_controller import LinearSAPSController, closed_loop_matrix
+    from saps.params import load_vehicle
+    from saps.robustness import detailed_linear_loop
+    from saps.run import Case, design_controller
+    p, v, h = load_vehicle(), 230 / 3.6, 1e-3
+    ctrl = design_controller(Case(controller="hinf", dt=h).resolved().check(), p).discrete(h)
+    lp = linear_plant(p, v)
+    N = 100
+    W = np.zeros((N + 1, 8))
+    W[:3, 4:] = 1e-4                                         # a 0.1 mm rail bump, 2 ms
+    out = closed_loop_outputs(lp.discrete(h), W, LinearSAPSController(ctrl, p, actuator="active"))[0]
+    Y = out[3:, lp.rows("sensor")]                           # the rail is 0 from step 3 on
+    m = detailed_linear_loop(p, v)
+    M = closed_loop_matrix(m, ctrl, 0.0)                     # state [x, xc, u_prev]
+    n, nc = m.A.shape[0], ctrl.order
+    O = np.zeros((7, M.shape[0]))
+    O[:, :n], O[:, n + nc:] = m.Cs, m.Ds
+    rows, P = [], np.eye(M.shape[0])
+    for _ in range(len(Y)):
+        rows.append(O @ P)
+        P = M @ P
+    Phi = np.vstack(rows)
+    s0 = np.linalg.lstsq(Phi, Y.ravel(), rcond=None)[0]
+    assert np.linalg.norm(Phi @ s0 - Y.ravel()) < 1e-7 * np.linalg.norm(Y)
+    assert np.abs(np.linalg.eigvals(M)).max() > 1.03
+
+
+STUDY = """title = "small"
+kind = "robustness"
+plant = "coupling"
+controllers = ["passive", "Q2"]
+speeds = [230]
+duration = 5.0
+seed = 1
+dt = 1e-3
+[conditions]
+nominal = {}
+"T_r 30 ms" = {lag_time = 0.030}
+[monte_carlo]
+vehicles = 2
+seed = 14
+spread = 0.1
+speeds = [230]
+keys = ["bogie.mass", "yaw_damper.damping"]
+"""
+
+
+def test_study_report_and_timing_say_what_ran(tmp_path, capsys):
+    """Without [spot_checks] the report says there were none (not "spot checks
+    on the nonlinear plant"); the CLI's wall times add up: this invocation's
+    cases and checks are part of the total over the invocations, and with the
+    report they are at most the whole wall time."""
+    import re
+    cfg = tmp_path / "small.toml"
+    cfg.write_text(STUDY)
+    out = tmp_path / "o"
+    for n in (1, 2):
+        assert main(["study", "robustness", "--config", str(cfg), "--out", str(out),
+                     "--jobs", "1", "--no-progress"]) == 0
+        text = capsys.readouterr().out
+        m = re.search(r"wall time (\d+) s: cases and stability checks (\d+) s \(over all (\d+) "
+                      r"invocation\(s\) of the study: (\d+) s\), report (\d+) s", text)
+        assert m, text
+        total, run, count, every, report = map(int, m.groups())
+        assert count == n and run <= every and run + report <= total + 1
+        meta = json.loads((out / "robustness.json").read_text())
+        assert round(meta["wall_time_s"]) == every
+    html = (out / "report.html").read_text()
+    assert "(no spot checks)" in html and "spot checks on" not in html.lower()
+    assert "the 7-DOF-Coupling model" in html
