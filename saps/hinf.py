@@ -117,7 +117,7 @@ import scipy.linalg as sl
 from .control import PAPER_PRESETS, R_WEIGHT, ControllerDesignError, NoiseModel, q_matrix
 from .errors import SapsInputError
 from .linear_controller import (DiscreteController, LinearDesign, check_closed_loop,
-                                lag_margin)
+                                lag_margin, lag_margin_entry)
 from .params import VehicleParams
 from .reduced import COORDS, _elements, build_reduced
 from .uncertainty import LAG_RANGE as RUN_LAG_RANGE
@@ -667,9 +667,7 @@ class HinfDesign(LinearDesign):
         (``lag_margin_s``, unstable just above it) or, when the loop is stable
         at every T_r of the search, ``lag_margin_s_at_least`` = the search limit."""
         c = self.checks.get(self.h) or self.check()
-        lag = c["lag_margin_s"]
-        margin = ({"lag_margin_s": lag} if lag < c["lag_search_limit_s"] else
-                  {"lag_margin_s_at_least": c["lag_search_limit_s"]})
+        margin = lag_margin_entry(c["lag_margin_s"], c["lag_search_limit_s"])
         gmin = {} if self.gamma_min is None else {"gamma_min": self.gamma_min}
         return {"controller": self.name, "kind": self.kind, "design_model": self.model.kind,
                 "order": self.order, "full_order": self.full_order,

@@ -236,6 +236,13 @@ def lag_margin(model, ctrl: DiscreteController, t_max: float = 0.05,
     return float(t_max)
 
 
+def lag_margin_entry(margin: float, t_max: float) -> dict:
+    """A :func:`lag_margin` result under what it is: ``lag_margin_s`` (unstable
+    just above it) or, when the loop stayed stable over the whole search,
+    ``lag_margin_s_at_least`` = the search limit ``t_max`` (no margin found)."""
+    return {"lag_margin_s": margin} if margin < t_max else {"lag_margin_s_at_least": t_max}
+
+
 @dataclass(frozen=True)
 class LinearLaw:
     r"""A step object's whole law when it is linear up to Eq. 2, as data.

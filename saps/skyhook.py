@@ -51,9 +51,10 @@ import numpy as np
 
 from .errors import SapsInputError
 from .linear_controller import (N_INPUTS, N_SENSORS, DiscreteController, LinearDesign,
-                                check_closed_loop, lag_margin)
+                                check_closed_loop, lag_margin, lag_margin_entry)
 from .params import VehicleParams
 from .reduced import build_reduced
+from .uncertainty import LAG_RANGE
 
 #: indices of the bogie-frame accelerometers in the 7-sensor vector (Fig. 9)
 BOGIE_SENSORS = (3, 4, 5, 6)
@@ -128,7 +129,8 @@ class SkyhookDesign(LinearDesign):
         h = self.h if h is None else h
         ctrl = self.discrete(h)
         r = check_closed_loop(self.model, ctrl, what=f"skyhook {self.name}")[0.0]
-        self.checks[h] = {"radius": r, "lag_margin_s": lag_margin(self.model, ctrl)}
+        self.checks[h] = {"radius": r,
+                          "lag_margin_s": lag_margin(self.model, ctrl, t_max=LAG_RANGE[1])}
         return self.checks[h]
 
     def summary(self) -> dict:
@@ -136,7 +138,8 @@ class SkyhookDesign(LinearDesign):
         return {"controller": self.name, "kind": self.kind, "design_model": self.model.kind,
                 "gains": {"c_z": self.c_z, "c_theta": self.c_theta}, "corner_hz": self.corner_hz,
                 "sensors": [f"sensor_{self.model.sensors[i]}" for i in BOGIE_SENSORS],
-                "stability": {"spectral_radius": c["radius"], "lag_margin_s": c["lag_margin_s"]}}
+                "stability": {"spectral_radius": c["radius"],
+                              **lag_margin_entry(c["lag_margin_s"], LAG_RANGE[1])}}
 
 
 def design_skyhook(params: VehicleParams, c_z: float | None = None, c_theta: float | None = None,

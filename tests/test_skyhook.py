@@ -259,3 +259,16 @@ def test_presets_of_other_kinds_round_trip(tmp_path):
     f.write_text(f.read_text().replace('kind = "skyhook"', 'kind = "fuzzy"'))
     with pytest.raises(SapsInputError, match="unknown controller kind.*allowed: lqg"):
         controller_presets(f)
+
+
+def test_the_lag_margin_is_a_bound_when_the_loop_stays_stable(p):
+    """The default skyhook's linear loop is stable at every T_r a run accepts
+    (up to 0.2 s: its spectral radius there, computed here, is below 1), so the
+    summary gives ``lag_margin_s_at_least`` = 0.2 s, not a margin (it said
+    ``lag_margin_s: 0.05``, the end of a shorter search, as if it were one)."""
+    from saps.linear_controller import spectral_radius
+    from saps.skyhook import design_skyhook
+    d = design_skyhook(p)
+    assert spectral_radius(d.model, d.discrete(1e-3), 0.2) < 1
+    st = d.summary()["stability"]
+    assert "lag_margin_s" not in st and st["lag_margin_s_at_least"] == 0.2
