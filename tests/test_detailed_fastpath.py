@@ -260,6 +260,29 @@ def test_linear_part_is_in_static_equilibrium_with_the_contacts(params, fast_mod
     assert abs(f[m.coordinate_index("carbody.z")]) < 1e-6 * loads.sum()
 
 
+@pytest.mark.parametrize("suspension", ["fast", "connectors"])
+def test_the_initial_state_is_an_equilibrium_of_the_free_rolling_vehicle(params, carbody,
+                                                                          suspension):
+    """At rest on a perfect rail the initial state needs no force: the ODE2
+    right-hand side f(q0, 0) is zero in every coordinate once the static-only
+    holds are released (an equilibrium has M q_tt = f = 0).  The creep gives the
+    wheelset surge no static stiffness, so the statics may hold the vehicle's
+    longitudinal position at one point only; with every wheelset's surge held the
+    car-body's sag, which moves the traction-link mounts by 0.23 mm, left 594 N on
+    each wheelset (1141 N in each traction link) and every run began with a
+    transient (the bogies drifted 0.19 mm)."""
+    m = dv.build_detailed(params, carbody, speed=V230, suspension=suspension)
+    try:
+        q0 = np.asarray(m.mbs.systemData.GetODE2Coordinates(
+            configuration=exu.ConfigurationType.Initial))
+        f0, *_ = fastpath.tangent(m.mbs, q0, np.zeros_like(q0))
+        weight = 9.81 * m.total_mass()
+        worst = int(np.argmax(np.abs(f0)))
+        assert abs(f0[worst]) < 1e-6 * weight, (m.coords[worst], f0[worst])
+    finally:
+        m.close()
+
+
 def test_gravity_stiffness_of_the_linearisation_matches_a_free_decay(params, carbody):
     """Car-body roll: the frequency of the linearised model (saps.detailed.linear,
     both paths) against a free-decay time run of the reference path.  Without

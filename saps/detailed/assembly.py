@@ -414,8 +414,8 @@ def add_wheelsets(b: Builder) -> Part:
     """The four rigid wheelsets (axleboxes included) with, per wheel, a Hertz
     contact and a longitudinal creep damper; or, prescribed, held on the rail.
 
-    Lateral and yaw are held (no lateral guidance); the surge (with creep)
-    and spin are held for the static solution only.
+    Lateral and yaw are held (no lateral guidance); the spin and (with creep)
+    the front wheelset's surge are held for the static solution only.
     """
     p, opt, model = b.params, b.opt, b.model
     ws = p.wheelset
@@ -446,7 +446,11 @@ def add_wheelsets(b: Builder) -> Part:
             b.hold(f"{name}.hold.rz", n, 5)
         if opt.wheelset_longitudinal == "fixed":
             b.hold(f"{name}.hold.x", n, 0)
-        else:
+        elif j == 0 and opt.carbody_surge == "free" and opt.bogie_surge == "free":
+            # the creep gives the surge no static stiffness, so the statics hold the
+            # vehicle's longitudinal position, at one wheelset only: holding all four
+            # would brake them against each other (the car-body's sag moves the
+            # traction-link mounts; the free-rolling vehicle follows, with no force)
             b.hold(f"{name}.static.x", n, 0, static_only=True)
         if opt.wheelset_spin and opt.wheelset_longitudinal == "creep":
             b.hold(f"{name}.static.ry", n, 4, static_only=True)

@@ -16,8 +16,11 @@ from .settings import quiet_console, static_settings
 def static_equilibrium(model) -> None:
     """Static equilibrium with preloads that keep the nominal rigid geometry.
 
-    1. Solve the static problem under gravity (wheelset surge and spin held:
-       the creep gives them no static stiffness).
+    1. Solve the static problem under gravity (the wheelsets' spin held, and
+       the front wheelset's surge: the creep gives them no static stiffness;
+       holding one surge only fixes the vehicle's longitudinal position without
+       bracing the wheelsets against each other, so the free-rolling vehicle
+       starts in equilibrium, with no longitudinal force).
     2. Preload: shift every Cartesian spring's offset (and the Hertz
        contacts' reference) by its static elongation, so that at the nominal
        geometry each element carries its static force.
