@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 import warnings
 from pathlib import Path
@@ -535,6 +536,16 @@ def _write_run(out: Path, result, summary):
     atomic_write_json(out / "run.json", header)
 
 
+#: a 7-DOF state (saps.reduced: Zc, dZc, thc, dthc, Zt1, ..., dtht2, q, dq)
+_STATE = re.compile(r"d?(Z[ct]\d*|th[ct]\d*|q)")
+
+
+def _state_unit(state: str) -> str:
+    """m, m/s, rad or rad/s of a 7-DOF state (q: the bending coordinate, in m)."""
+    base = "rad" if state.lstrip("d").startswith("th") else "m"
+    return base + "/s" if state.startswith("d") else base
+
+
 def _unit(name: str) -> str:
     """The unit of a result channel (:func:`saps.run.channel`) in ``run.json``."""
     if name == "speed":
@@ -543,10 +554,11 @@ def _unit(name: str) -> str:
         return "m/s^2"
     if name.startswith(("est_", "true_")):           # a state of the design model
         state = name.split("_", 1)[1]
-        if not state.lstrip("d").startswith(("Z", "th", "q")):
+        if not _STATE.fullmatch(state):
             return "1"                               # numbered (no design model)
-        base = "rad" if state.lstrip("d").startswith("th") else "m"
-        return base + "/s" if state.startswith("d") else base
+        return _state_unit(state)
+    if _STATE.fullmatch(name):                       # a state of the reduced plant
+        return _state_unit(name)
     if name.endswith("_velocity"):
         return "m/s"
     if name.endswith(("_force", "_demand")) or name.startswith(("u_ref", "u_applied",
@@ -920,6 +932,8 @@ def cmd_comfort(args):
     for col, r in report["columns"].items():
         b = " ".join(f"{r['band_rms'][n]:10.4f}" for n in names)
         print(f"{col:>16} {r['nmvz']:7.3f} {r['rms']:8.4f} {r['wz']:6.2f} {b}")
+    print("(RMS and band RMS in m/s^2; a band LO-HI is LO <= f < HI, an ideal band-pass of "
+          "the record's spectrum)")
     return 0
 
 
@@ -929,8 +943,8 @@ def cmd_scan(args):
     speeds = validate.value_list("speed_kmh", args.speed_kmh)
     for v in speeds:
         validate.speed_kmh("speed_kmh", v)
-    wavelength = validate.positive("wavelength", args.wavelength, "m")
-    amplitude = validate.positive("amplitude", args.amplitude, "m")
+    wavelength = validate.wavelength("wavelength", args.wavelength)
+    amplitude = validate.harmonic_amplitude("amplitude", args.amplitude)
     if args.model != "detailed" and _given(args, "at_speed"):
         _not_applicable(args, "at_speed", f"the {args.model} model is linear, with no speed "
                         "to linearise at (the option is for the detailed model)",
@@ -1161,7 +1175,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp = add("comfort", "ride comfort (EN 12299 N_MVz, Sperling Wz, band RMS) of a CSV", cmd_comfort,
              vehicle="not used: the comfort of a CSV does not depend on the vehicle (refused)")
     sp.add_argument("file", metavar="FILE.csv", help="time column [s] + acceleration columns [m/s^2]")
-    sp.add_argument("--bands", default="1-8,8-16", metavar="LO-HI,...")
+    sp.add_argument("--bands", default="1-8,8-16", metavar="LO-HI,...",
+                    help="frequency bands in Hz (default 1-8,8-16): each LO <= f < HI, an "
+                         "ideal band-pass of the record's spectrum")
     sp.add_argument("--json", action="store_true")
 
     sp = add("sweep", "run many cases (speed x controller x model x seed) into a result store",

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import validate
 from .errors import SapsInputError
 
 
@@ -128,8 +129,10 @@ def parse_speed_profile(text: str, key: str = "speed_profile") -> SpeedProfile:
                              value=text, allowed="KMH:KMH:SECONDS[:START], e.g. 150:350:60")
     v0, v1, T = vals[:3]
     t0 = vals[3] if len(vals) == 4 else 0.0
-    if min(v0, v1) < 0:
-        raise SapsInputError("ramp speeds must be >= 0", key=key, value=text, allowed=">= 0 km/h")
+    lo, hi = validate.SPEED_KMH
+    if not (lo <= v0 <= hi and lo <= v1 <= hi):
+        raise SapsInputError("ramp speeds out of range", key=key, value=text,
+                             allowed=f"V0 and V1 in {lo:g}..{hi:g} km/h (the models' speeds)")
     if t0 < 0:
         raise SapsInputError("ramp start must be >= 0", key=key, value=text, allowed=">= 0 s")
     return SpeedProfile.ramp(v0 / 3.6, v1 / 3.6, T, start=t0, key=key)

@@ -660,6 +660,11 @@ def synthesize(name: str, length: float, dx: float, seed, band=None) -> Profile:
     dn = 1.0 / L_tot
     k_lo = max(1, int(math.ceil(L_tot / lmax - 1e-9)))
     k_hi = min(int(math.floor(L_tot / lmin + 1e-9)), (n_pts - 1) // 2)
+    if k_hi < k_lo and clipped:            # the default band, clipped to a short profile
+        raise SapsInputError(
+            f"profile too short for the spectrum's band ({spec.band[0]:g}-{spec.band[1]:g} m, "
+            f"clipped to {lmin:g}-{lmax:g} m): no harmonic of its period", key="length",
+            value=length, allowed=f"a length of about {2 * lmin:g} m or more, or a band")
     if k_hi < k_lo:
         raise SapsInputError("band contains no harmonic of the profile period",
                              key="band", value=(lmin, lmax),
@@ -682,8 +687,9 @@ SLAB_LENGTH = 5.45
 #: Default slab harmonic amplitudes a1, a2 = a1/3, a3 = a1/6 [m].
 SLAB_AMPLITUDES = (1e-4, 1e-4 / 3.0, 1e-4 / 6.0)
 #: Largest slab harmonic amplitude accepted [m]: 40 times the largest measured
-#: slab-period component of 0.5 mm (a value in mm given as m is refused).
-SLAB_AMPLITUDE_MAX = 0.02
+#: slab-period component of 0.5 mm (a value in mm given as m is refused); the
+#: limit of every rail harmonic (saps.validate).
+SLAB_AMPLITUDE_MAX = validate.HARMONIC_AMPLITUDE_MAX
 #: Default relative per-slab amplitude jitter (standard deviation).
 SLAB_JITTER = 0.2
 #: Phases used by track specs: every harmonic crosses zero at the slab joints
@@ -965,6 +971,12 @@ def _parse_track_spec(spec) -> TrackSpec:
             raise _spec_error(spec, text, "expected harmonic:WAVELENGTH:AMPLITUDE")
         lam = _spec_float(spec, parts[1], parts[1], "WAVELENGTH", positive=True)
         amp = _spec_float(spec, parts[2], parts[2], "AMPLITUDE", positive=False)
+        if not validate.WAVELENGTH[0] <= lam <= validate.WAVELENGTH[1]:
+            raise _spec_error(spec, parts[1], "WAVELENGTH must be in "
+                              f"{validate.WAVELENGTH[0]:g}..{validate.WAVELENGTH[1]:g} m")
+        if abs(amp) > validate.HARMONIC_AMPLITUDE_MAX:
+            raise _spec_error(spec, parts[2], "AMPLITUDE must be within "
+                              f"+-{validate.HARMONIC_AMPLITUDE_MAX:g} m (in m, not mm)")
         return TrackSpec(text, "harmonic", wavelength=lam, amplitude=amp)
     if text == "slab" or text.startswith("slab="):
         return TrackSpec(text, "slab", slab_a1=_parse_slab(text, text))

@@ -22,6 +22,11 @@ track grid points    <= 2e7                  ~160 MB per array
 cases of a sweep     <= 100 000              a study, not a search of a continuum
 floor acceleration   <= 100 m/s^2            10 g at the car-body floor: ride is
                                              < ~3 m/s^2, a run beyond it diverged
+rail wavelength      0.01 .. 1000 m          corrugation .. the longest track
+                                             wavelengths (harmonic tracks, scans)
+harmonic amplitude   <= 0.02 m               40 x the largest measured slab-period
+                                             component (0.5 mm): a value in mm
+                                             given as m is refused
 ===================  ======================  =======================================
 
 Results
@@ -60,6 +65,8 @@ TIME_STEP = (1.0 / RATE[1], 1.0 / RATE[0])   # s: the same limit, 1e-5 .. 5e-3 s
 DURATION = (5.0, 3600.0)                   # s
 SETTLE = (0.0, 600.0)                      # s
 TRACK_LENGTH_MAX = 5e5                     # m
+WAVELENGTH = (0.01, 1000.0)                # m: a rail harmonic's wavelength
+HARMONIC_AMPLITUDE_MAX = 0.02              # m: a rail harmonic's amplitude
 TRACK_POINTS_MAX = 20_000_000
 CASES_MAX = 100_000
 #: m/s^2: a car-body floor acceleration above this is a diverged run (an
@@ -77,6 +84,18 @@ def real(name: str, value, *, allowed: str = "a finite number") -> float:
     if not math.isfinite(v):
         raise SapsInputError("not finite", key=name, value=value, allowed=allowed)
     return v
+
+
+def wavelength(name: str, value) -> float:
+    """A rail harmonic's wavelength in m, :data:`WAVELENGTH`."""
+    return in_range(name, value, *WAVELENGTH, unit="m", what="wavelength out of range")
+
+
+def harmonic_amplitude(name: str, value, *, allow_zero: bool = False) -> float:
+    """A rail harmonic's amplitude in m, > 0 (``allow_zero``: >= 0) and at most
+    :data:`HARMONIC_AMPLITUDE_MAX`."""
+    return in_range(name, value, 0.0, HARMONIC_AMPLITUDE_MAX, lo_open=not allow_zero,
+                    unit="m", what="amplitude out of range (in m, not mm?)")
 
 
 def in_range(name: str, value, lo: float | None = None, hi: float | None = None, *,

@@ -375,8 +375,10 @@ def test_limits_are_refused_up_front(capsys, tmp_path, monkeypatch, argv, option
     (["track", "--spectrum", "foo", "--length", "100", "--out", "t.csv"],
      ["--spectrum", "foo", "german-low"], ["--track"]),
     (["scan", "--amplitude", "nan"], ["--amplitude", "not finite"], ["--wavelength"]),
+    (["run", "--speed", "230", "--track", "harmonic:0.05:1e-3"],      # (within 0.01..1000 m)
+     ["--track", "harmonic:0.05:1e-3", "0.2 m"], ["dx"]),
     (["run", "--speed", "230", "--track", "harmonic:1e-9:1e-3"],
-     ["--track", "harmonic:1e-9:1e-3", "0.2 m"], ["dx"]),
+     ["--track", "harmonic:1e-9:1e-3", "0.01..1000 m"], ["dx"]),
     (["run", "--speed", "230", "--duration", "inf"], ["--duration", "not finite"],
      ["too short"]),
     (["run", "--speed", "230", "--duration", "1e9"], ["--duration", "too long", "3600"], []),
@@ -458,3 +460,58 @@ def test_every_section_of_a_vehicle_file_refuses_inf_and_nan():
                 assert f"{section}.{key}" in str(e.value), (section, key, bad)
                 n += 1
     assert n >= 3 * 35                         # every value of every section
+
+
+# ------------------------------------------------ audit 9: scan, track, run.json, comfort
+@pytest.mark.parametrize("argv, option", [
+    (["scan", "--model", "coupling", "--amplitude", "1e300"], "--amplitude"),
+    (["scan", "--model", "coupling", "--wavelength", "1e-300"], "--wavelength"),
+    (["run", "--model", "coupling", "--speed", "200", "--duration", "6", "--track",
+      "harmonic:5.45:3"], "--track"),
+    (["run", "--model", "coupling", "--speed-profile", "0:350:60", "--duration", "6"],
+     "--speed-profile"),
+])
+def test_implausible_sizes_and_ramps_name_the_option(capsys, argv, option):
+    """An amplitude of 1e300 m or a wavelength of 1e-300 m gave a scan of 1e296 m/s^2
+    with exit 0; a 3 m rail harmonic (mm given as m) ran; a ramp from 0 km/h was
+    blamed on --speed, which the user had not given."""
+    code, out, err = run(capsys, *argv)
+    assert code == 2 and out == "" and err.startswith(f"saps {argv[0]}: error: {option}"), err
+
+
+def test_a_track_too_short_for_its_spectrum_names_the_length(capsys, tmp_path):
+    """The default band clipped to a 0.5 m profile has no harmonic: the length is
+    the cause, not a --band the user did not give."""
+    code, out, err = run(capsys, "track", "--spectrum", "german-low", "--length", "0.5",
+                         "--dx", "0.1", "--out", tmp_path / "t.csv")
+    assert code == 2 and "--length" in err and "--band" not in err.split("allowed")[0], err
+
+
+def test_run_json_gives_the_reduced_states_their_units(capsys, tmp_path):
+    """The 7-DOF state columns of run.json: displacements m, speeds m/s, angles rad,
+    angular speeds rad/s (all were "m").  Which columns are rates is checked on the
+    data: the time derivative of Zc and thc is the dZc and dthc column."""
+    import csv
+    code, out, err = run(capsys, "run", "--model", "coupling", "--speed", "230",
+                         "--duration", "6", "--out", tmp_path / "r")
+    assert code == 0, err
+    units = json.loads((tmp_path / "r" / "run.json").read_text())["columns"]
+    assert [units[c] for c in ("Zc", "dZc", "thc", "dthc", "Zt1", "dtht2", "q", "dq", "Zw1")] \
+        == ["m", "m/s", "rad", "rad/s", "m", "rad/s", "m", "m/s", "m"]
+    with open(tmp_path / "r" / "timeseries.csv") as f:
+        rows = list(csv.DictReader(f))
+    col = {k: np.array([float(r[k]) for r in rows]) for k in ("time_s", "Zc", "dZc", "thc", "dthc")}
+    for x, dx in (("Zc", "dZc"), ("thc", "dthc")):
+        rate = np.gradient(col[x], col["time_s"])
+        assert np.abs(rate - col[dx]).max() < 0.01 * np.abs(col[dx]).max()
+
+
+def test_comfort_says_what_its_bands_are(capsys, tmp_path):
+    """A band LO-HI is LO <= f < HI: a 16 Hz sine is not in 8-16 Hz; the output
+    says so (it gave 0.0000 for the 8-16 Hz band with no word)."""
+    t = np.arange(0, 60, 1e-3)
+    f = tmp_path / "sine.csv"
+    np.savetxt(f, np.column_stack([t, np.sin(2 * np.pi * 16.0 * t)]), delimiter=",",
+               header="time_s,a", comments="")
+    code, out, err = run(capsys, "comfort", f)
+    assert code == 0 and "LO <= f < HI" in out
