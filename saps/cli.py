@@ -894,8 +894,8 @@ def cmd_track(args):
                                  allowed="LMIN:LMAX with 0 < LMIN < LMAX, e.g. 1:120")
     slab = None
     if args.slab_amplitude is not None:
-        slab = validate.in_range("slab_amplitude", args.slab_amplitude, 0.0,
-                                 track.SLAB_AMPLITUDE_MAX, unit="m") or None
+        slab = validate.harmonic_amplitude("slab_amplitude", args.slab_amplitude,
+                                           allow_zero=True) or None
     if args.vehicle is not None and not slab:
         _not_applicable(args, "vehicle", "the profile takes only the slab length "
                         "(track.slab_length) from the vehicle file, and it has no slab term",

@@ -556,12 +556,11 @@ def _stability_part(rep, run_dir):
     for (c, model), rs in by.items():
         worst = max(rs, key=lambda r: r["spectral_radius"])
         speeds = sorted({r["speed_kmh"] for r in rs if r.get("speed_kmh") is not None})
-        at = f", {worst['speed_kmh']:g} km/h" if worst.get("speed_kmh") is not None else ""
         table.append([c, _MODEL_NAMES.get(model, model),
                       ", ".join(f"{v:g}" for v in speeds) or "(speed-independent)",
                       len({r["vehicle"] for r in rs}), len(rs), sum(not r["stable"] for r in rs),
                       f"{worst['spectral_radius']:.6f}",
-                      f"{worst['vehicle']}{at}, T_r {1e3 * worst['T_r']:g} ms"])
+                      f"{worst['vehicle']}{_at(worst)}, T_r {1e3 * worst['T_r']:g} ms"])
     rep.table(["controller", "model", "km/h", "vehicles", "loops", "unstable",
                "largest spectral radius", "where"], table,
               "Linear closed-loop stability of the H-infinity controllers on every study vehicle "
@@ -585,10 +584,14 @@ def _stability_part(rep, run_dir):
                   + ("; ..." if len(bad) > 20 else ""))
 
 
+def _at(r) -> str:
+    """``, V km/h`` of a stability row at a speed (none for the reduced model's)."""
+    return f", {r['speed_kmh']:g} km/h" if r.get("speed_kmh") is not None else ""
+
+
 def _where(r) -> str:
     model = r.get("model", "coupling")
-    at = f", {r['speed_kmh']:g} km/h" if r.get("speed_kmh") is not None else ""
-    return (f"{r['controller']} on {r['vehicle']} ({_MODEL_NAMES.get(model, model)}{at}, "
+    return (f"{r['controller']} on {r['vehicle']} ({_MODEL_NAMES.get(model, model)}{_at(r)}, "
             f"radius {r['spectral_radius']:.6f})")
 
 
